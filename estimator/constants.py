@@ -1,0 +1,17 @@
+"""Physical constants and textbook values, each with its source."""
+
+import math
+
+#: Sun/sky luminance ratio K = L_sun / L_sky of the textbook exercise
+#: (Levoy, Stanford CS178 radiometry notes; DESIGN.md). [unitless]
+TEXTBOOK_LUMINANCE_RATIO = 300_000.0
+
+#: Mean angular diameter of the sun seen from Earth, 0.533 deg
+#: (IAU nominal solar radius 695,700 km at 1 au = 149,597,870.7 km). [rad]
+SUN_ANGULAR_DIAMETER_RAD = 2.0 * math.asin(695_700.0 / 149_597_870.7)
+
+#: Solid angle of the mean sun, 2*pi*(1 - cos(alpha)) = 6.80e-5. [sr]
+SUN_SOLID_ANGLE_SR = 2.0 * math.pi * (1.0 - math.cos(SUN_ANGULAR_DIAMETER_RAD / 2.0))
+
+#: Range of the sun's angular diameter over the year (perihelion/aphelion). [deg]
+SUN_ANGULAR_DIAMETER_RANGE_DEG = (0.524, 0.542)

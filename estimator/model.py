@@ -1,0 +1,185 @@
+"""Scene models: which rung of the ladder a scene needs, and the solved estimate.
+
+Rungs (DESIGN.md), each adding one named parameter:
+
+1. ``textbook``   sun at zenith, open sky, horizontal surface (r, K only);
+2. ``incidence``  + the sun's incidence angle on the surface;
+3. ``sky_view``   + sky view factors of the lit and shadow patches.
+
+A rung is used only when the scene supplies its parameter: an incidence of 0
+or view factors of 1 are the textbook scene, and are reported as such.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from . import radiometry as rad
+from .constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+
+__all__ = ["SceneModel", "SolidAngleEstimate", "choose_scene_model", "solve"]
+
+
+@dataclass(frozen=True)
+class SceneModel:
+    """The scene parameters used by the solver and why.
+
+    Attributes
+    ----------
+    name : str
+        Rung name: ``textbook``, ``incidence`` or ``sky_view``.
+    reason : str
+        One sentence a user can read.
+    incidence_rad : float
+        Sun incidence angle on the surface. [rad]
+    sky_view_lit, sky_view_shadow : float
+        Sky view factors. [unitless]
+    """
+
+    name: str
+    reason: str
+    incidence_rad: float = 0.0
+    sky_view_lit: float = 1.0
+    sky_view_shadow: float = 1.0
+
+    def to_dict(self):
+        d = asdict(self)
+        d["incidence_deg"] = math.degrees(d.pop("incidence_rad"))
+        return d
+
+
+def choose_scene_model(incidence_rad=None, sky_view_lit=None, sky_view_shadow=None,
+                       incidence_source="the user"):
+    """Pick the lowest rung that holds the parameters the scene supplies.
+
+    Parameters
+    ----------
+    incidence_rad : float or None
+        Sun incidence angle, None when unknown (zenith assumed). [rad]
+    sky_view_lit, sky_view_shadow : float or None
+        Sky view factors, None for open sky. [unitless]
+    incidence_source : str
+        Where the incidence came from, for the reason text.
+    """
+    inc = 0.0 if incidence_rad is None else float(incidence_rad)
+    vl = 1.0 if sky_view_lit is None else float(sky_view_lit)
+    vs = 1.0 if sky_view_shadow is None else float(sky_view_shadow)
+    # validate once, with the solver's own messages
+    rad.no_signal_ratio(vl, vs)
+    rad.sun_solid_angle(10.0 * vl / vs + 1.0, 1.0, inc, vl, vs)
+    if vl != 1.0 or vs != 1.0:
+        reason = (f"sky view factors V_lit={vl:.3g}, V_shadow={vs:.3g} given"
+                  + (f"; sun incidence {math.degrees(inc):.4g} deg from {incidence_source}"
+                     if inc else "; sun at zenith assumed"))
+        return SceneModel("sky_view", reason, inc, vl, vs)
+    if inc != 0.0:
+        return SceneModel("incidence",
+                          f"sun incidence {math.degrees(inc):.4g} deg from {incidence_source}; "
+                          "open sky assumed", inc)
+    return SceneModel("textbook",
+                      "no sun angle or sky view factors given: sun at zenith, open sky, "
+                      "horizontal surface assumed")
+
+
+@dataclass(frozen=True)
+class SolidAngleEstimate:
+    """Sun solid angle solved from a ratio, with its interval and model.
+
+    Attributes
+    ----------
+    solid_angle_sr : float
+        Estimated solid angle of the sun. [sr]
+    solid_angle_ci_sr : (float, float) or None
+        Interval propagated from the ratio and K intervals. [sr]
+    angular_diameter_rad : float
+        Angular diameter of a disk of that solid angle. [rad]
+    ratio : float
+        Lit/shadow ratio used. [unitless]
+    ratio_ci : (float, float) or None
+    luminance_ratio : float
+        Sun/sky luminance ratio K. [unitless]
+    luminance_ratio_ci : (float, float) or None
+    model : SceneModel
+    """
+
+    solid_angle_sr: float
+    solid_angle_ci_sr: tuple | None
+    angular_diameter_rad: float
+    ratio: float
+    ratio_ci: tuple | None
+    luminance_ratio: float
+    luminance_ratio_ci: tuple | None
+    model: SceneModel
+
+    @property
+    def angular_diameter_ci_rad(self):
+        if self.solid_angle_ci_sr is None:
+            return None
+        return tuple(rad.angular_diameter_from_solid_angle(v) for v in self.solid_angle_ci_sr)
+
+    @property
+    def relative_to_sun(self):
+        """Estimate over the real sun's solid angle (6.80e-5 sr). [unitless]"""
+        return self.solid_angle_sr / SUN_SOLID_ANGLE_SR
+
+    def to_dict(self):
+        ci_deg = self.angular_diameter_ci_rad
+        return {
+            "solid_angle_sr": self.solid_angle_sr,
+            "solid_angle_ci_sr": list(self.solid_angle_ci_sr) if self.solid_angle_ci_sr else None,
+            "angular_diameter_deg": math.degrees(self.angular_diameter_rad),
+            "angular_diameter_ci_deg": [math.degrees(v) for v in ci_deg] if ci_deg else None,
+            "ratio": self.ratio,
+            "ratio_ci": list(self.ratio_ci) if self.ratio_ci else None,
+            "luminance_ratio": self.luminance_ratio,
+            "luminance_ratio_ci": list(self.luminance_ratio_ci) if self.luminance_ratio_ci else None,
+            "relative_to_sun": self.relative_to_sun,
+            "real_sun_solid_angle_sr": SUN_SOLID_ANGLE_SR,
+            "real_sun_angular_diameter_deg": math.degrees(SUN_ANGULAR_DIAMETER_RAD),
+            "model": self.model.name,
+            "model_reason": self.model.reason,
+            "sun_incidence_deg": math.degrees(self.model.incidence_rad),
+            "sky_view_lit": self.model.sky_view_lit,
+            "sky_view_shadow": self.model.sky_view_shadow,
+        }
+
+
+def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
+          luminance_ratio_ci=None, model=None):
+    """Solve the sun's solid angle from a ratio under a scene model.
+
+    Parameters
+    ----------
+    ratio : float
+        Lit/shadow ratio. [unitless]
+    luminance_ratio : float
+        Sun/sky luminance ratio K (default 300,000). [unitless]
+    ratio_ci, luminance_ratio_ci : (float, float), optional
+        Intervals to propagate. [unitless]
+    model : SceneModel, optional
+        Defaults to the textbook rung.
+
+    Returns
+    -------
+    SolidAngleEstimate
+    """
+    model = model or choose_scene_model()
+    args = (model.incidence_rad, model.sky_view_lit, model.sky_view_shadow)
+    omega = rad.sun_solid_angle(ratio, luminance_ratio, *args)
+    ci = None
+    if ratio_ci is not None or luminance_ratio_ci is not None:
+        rci = ratio_ci if ratio_ci is not None else (ratio, ratio)
+        kci = luminance_ratio_ci if luminance_ratio_ci is not None else (luminance_ratio,) * 2
+        ci = rad.solid_angle_interval(rci, kci, *args)
+    return SolidAngleEstimate(
+        solid_angle_sr=float(omega),
+        solid_angle_ci_sr=ci,
+        angular_diameter_rad=float(rad.angular_diameter_from_solid_angle(omega)),
+        ratio=float(ratio),
+        ratio_ci=tuple(float(v) for v in ratio_ci) if ratio_ci is not None else None,
+        luminance_ratio=float(luminance_ratio),
+        luminance_ratio_ci=(tuple(float(v) for v in luminance_ratio_ci)
+                            if luminance_ratio_ci is not None else None),
+        model=model,
+    )

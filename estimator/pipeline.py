@@ -1,0 +1,119 @@
+"""The main job: photo -> linear image -> regions -> ratio -> solid angle."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .constants import TEXTBOOK_LUMINANCE_RATIO
+from .decode import load_linear
+from .errors import RegionError
+from .measure import measure_ratio
+from .model import choose_scene_model, solve
+from .regions import find_regions, load_regions_file, to_window_mask
+
+__all__ = ["PhotoResult", "measure_photo", "measure_image"]
+
+
+@dataclass(frozen=True)
+class PhotoResult:
+    """Everything `sunangle measure` reports about one photo."""
+
+    image: object = field(repr=False)  # LinearImage
+    measurement: object                # RatioMeasurement
+    estimate: object                   # SolidAngleEstimate
+    region_source: str
+    lit: object = field(repr=False)    # WindowMask
+    shadow: object = field(repr=False)
+    auto: object = field(default=None, repr=False)  # AutoRegions or None
+    truth: dict | None = None
+
+    def to_dict(self):
+        m, e = self.measurement.to_dict(), self.estimate.to_dict()
+        out = {
+            "file": self.image.path,
+            "source_format": self.image.source_format,
+            "mode": self.image.mode,
+            "known_linear": self.image.known_linear,
+            "region_source": self.region_source,
+            **{k: m[k] for k in ("ratio", "ratio_ci", "method", "confidence", "flags",
+                                 "flag_messages", "n_lit", "n_shadow", "n_lit_saturated",
+                                 "n_shadow_saturated", "shadow_snr", "lit_level",
+                                 "shadow_level", "n_tiles")},
+            "channels": m["channels"],
+            **{k: v for k, v in e.items() if k not in ("ratio", "ratio_ci")},
+            "metadata": self.image.metadata.to_dict(),
+        }
+        if self.truth is not None:
+            out["truth"] = self.truth
+        return out
+
+
+def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK_LUMINANCE_RATIO,
+                  luminance_ratio_ci=None, sun_zenith_rad=None, sky_view_lit=None,
+                  sky_view_shadow=None, region_source="user", auto=None, truth=None,
+                  incidence_source="the user"):
+    """Measure a LinearImage with given WindowMasks and solve for the solid angle."""
+    model = choose_scene_model(sun_zenith_rad, sky_view_lit, sky_view_shadow, incidence_source)
+    excluded = auto.n_clipped_blocks * auto.block**2 if auto is not None else 0
+    meas = measure_ratio(image, lit, shadow, method, sky_view_lit=model.sky_view_lit,
+                         sky_view_shadow=model.sky_view_shadow, excluded_clipped=excluded)
+    est = solve(meas.ratio, luminance_ratio, ratio_ci=meas.ratio_ci,
+                luminance_ratio_ci=luminance_ratio_ci, model=model)
+    return PhotoResult(image=image, measurement=meas, estimate=est, region_source=region_source,
+                       lit=lit, shadow=shadow, auto=auto, truth=truth)
+
+
+def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False, method="mean",
+                  mode=None, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, luminance_ratio_ci=None,
+                  sun_zenith_rad=None, sky_view_lit=None, sky_view_shadow=None,
+                  assume_linear=False, assume_srgb=False):
+    """Measure a photo file.
+
+    Parameters
+    ----------
+    path : str
+    lit, shadow : list of Rect/Polygon/MaskRegion, optional
+        User regions (frame coordinates).
+    regions_file : str, optional
+        JSON regions file or a synthetic sidecar (its truth is carried along).
+    auto : bool
+        Find the regions automatically.
+    method, mode, luminance_ratio, ... :
+        See :func:`estimator.measure.measure_ratio` and :func:`estimator.model.solve`.
+        ``sun_zenith_rad`` None means "not given".
+
+    Returns
+    -------
+    PhotoResult
+    """
+    sources = sum([bool(lit or shadow), regions_file is not None, bool(auto)])
+    if sources == 0:
+        raise RegionError("no regions: give --lit and --shadow rectangles, --regions FILE, "
+                          "or --auto")
+    if sources > 1:
+        raise RegionError("give regions one way only: --lit/--shadow, --regions or --auto")
+    if (lit or shadow) and not (lit and shadow):
+        raise RegionError("give both a --lit and a --shadow region")
+    image = load_linear(path, mode, assume_linear=assume_linear, assume_srgb=assume_srgb)
+    truth = None
+    found = None
+    if regions_file is not None:
+        lit, shadow, doc = load_regions_file(regions_file)
+        truth = doc.get("truth") if isinstance(doc, dict) else None
+        source = "file"
+    if auto:
+        found = find_regions(image)
+        lit_wm, shadow_wm, source = found.lit, found.shadow, "auto"
+    else:
+        lit_wm = to_window_mask(lit, image.frame_shape, image.scale, "lit")
+        shadow_wm = to_window_mask(shadow, image.frame_shape, image.scale, "shadow")
+        source = source if regions_file is not None else "user"
+    return measure_image(image, lit_wm, shadow_wm, method=method, luminance_ratio=luminance_ratio,
+                         luminance_ratio_ci=luminance_ratio_ci, sun_zenith_rad=sun_zenith_rad,
+                         sky_view_lit=sky_view_lit, sky_view_shadow=sky_view_shadow,
+                         region_source=source, auto=found, truth=truth)
+
+
+def degrees_or_none(value):
+    return None if value is None else math.radians(value)

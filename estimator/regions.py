@@ -1,0 +1,436 @@
+"""Lit and shadow regions: user specs (rectangles, polygons, masks, JSON) and automatic finding.
+
+Coordinates are those of the sensor's visible frame (see :mod:`estimator.decode`):
+``x`` = column, ``y`` = row, pixel ``(x, y)`` covers ``[x, x+1) x [y, y+1)``.
+Rectangles ``x0,y0,x1,y1`` are half-open; a polygon holds the pixels whose
+centres ``(x + 0.5, y + 0.5)`` lie inside it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import RegionError, SegmentationError
+
+__all__ = ["Rect", "Polygon", "MaskRegion", "WindowMask", "AutoRegions", "parse_rect",
+           "parse_region_list", "load_regions_file", "rasterize", "to_window_mask",
+           "check_disjoint", "find_regions"]
+
+
+@dataclass(frozen=True)
+class Rect:
+    """Half-open pixel rectangle [x0, x1) x [y0, y1). [px]"""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+
+    def bbox(self):
+        return self.x0, self.y0, self.x1, self.y1
+
+    def to_dict(self):
+        return {"rect": [self.x0, self.y0, self.x1, self.y1]}
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """Polygon of (x, y) vertices in frame coordinates. [px]"""
+
+    points: tuple
+
+    def bbox(self):
+        xs = [p[0] for p in self.points]
+        ys = [p[1] for p in self.points]
+        return (int(math.floor(min(xs))), int(math.floor(min(ys))),
+                int(math.ceil(max(xs))), int(math.ceil(max(ys))))
+
+    def to_dict(self):
+        return {"polygon": [list(p) for p in self.points]}
+
+
+@dataclass(frozen=True)
+class MaskRegion:
+    """A boolean mask of the whole frame (from a mask image)."""
+
+    mask: np.ndarray = field(repr=False)
+    source: str = ""
+
+    def bbox(self):
+        ys, xs = np.nonzero(self.mask)
+        if ys.size == 0:
+            return 0, 0, 0, 0
+        return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+
+    def to_dict(self):
+        return {"mask": self.source}
+
+
+@dataclass(frozen=True)
+class WindowMask:
+    """A region as a boolean mask inside a window of the *data* array.
+
+    Attributes
+    ----------
+    y0, y1, x0, x1 : int
+        Window in data pixels.
+    mask : (y1 - y0, x1 - x0) bool ndarray
+    """
+
+    y0: int
+    y1: int
+    x0: int
+    x1: int
+    mask: np.ndarray = field(repr=False)
+
+    @property
+    def count(self):
+        return int(np.count_nonzero(self.mask))
+
+    def full(self, shape):
+        out = np.zeros(shape, bool)
+        out[self.y0:self.y1, self.x0:self.x1] = self.mask
+        return out
+
+
+# ------------------------------------------------------------------ parsing
+def parse_rect(text):
+    """Parse ``"x0,y0,x1,y1"`` (CLI form) into a Rect."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        vals = [int(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 4:
+        raise RegionError(f"rectangle must be four integers x0,y0,x1,y1, got {text!r}")
+    return _rect(vals, text)
+
+
+def _rect(vals, text):
+    x0, y0, x1, y1 = (int(v) for v in vals)
+    if x1 <= x0 or y1 <= y0:
+        raise RegionError(f"rectangle {text!r} is empty: need x0 < x1 and y0 < y1 "
+                          "(half-open x0,y0,x1,y1)")
+    return Rect(x0, y0, x1, y1)
+
+
+def parse_region_list(items, name, base_dir="."):
+    """Parse a list of region dicts ({"rect": ...}, {"polygon": ...}, {"mask": file})."""
+    if isinstance(items, dict):
+        items = [items]
+    if not isinstance(items, list) or not items:
+        raise RegionError(f"{name} regions must be a non-empty list of "
+                          '{"rect": [x0,y0,x1,y1]}, {"polygon": [[x,y],...]} or {"mask": FILE}')
+    out = []
+    for item in items:
+        if not isinstance(item, dict) or len(item) != 1:
+            raise RegionError(f"{name} region {item!r}: expected one of the keys rect, polygon, mask")
+        (kind, value), = item.items()
+        if kind == "rect":
+            if not isinstance(value, (list, tuple)) or len(value) != 4:
+                raise RegionError(f"{name} rect must be [x0, y0, x1, y1], got {value!r}")
+            out.append(_rect(value, value))
+        elif kind == "polygon":
+            try:
+                pts = tuple((float(p[0]), float(p[1])) for p in value)
+            except (TypeError, ValueError, IndexError):
+                pts = ()
+            if len(pts) < 3 or not all(math.isfinite(c) for p in pts for c in p):
+                raise RegionError(f"{name} polygon needs at least 3 finite [x, y] points, got {value!r}")
+            out.append(Polygon(pts))
+        elif kind == "mask":
+            out.append(load_mask(os.path.join(base_dir, str(value))))
+        else:
+            raise RegionError(f"{name} region: unknown kind {kind!r}; use rect, polygon or mask")
+    return out
+
+
+def load_mask(path):
+    """A mask image (any format OpenImageIO reads): nonzero pixels are in the region."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise RegionError(f"{path}: cannot read the mask image ({oiio.geterror().strip()})")
+    try:
+        pix = inp.read_image(format="float")
+    finally:
+        inp.close()
+    if pix is None:
+        raise RegionError(f"{path}: cannot read the mask pixels")
+    pix = np.asarray(pix)
+    mask = (pix.reshape(pix.shape[0], pix.shape[1], -1)[..., 0] > 0.5)
+    return MaskRegion(mask, os.path.basename(path))
+
+
+def load_regions_file(path):
+    """Read a JSON regions file, or a synthetic scene's sidecar as is.
+
+    Returns
+    -------
+    (list, list, dict)
+        Lit regions, shadow regions and the whole document (for truth/geometry).
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise RegionError(f"{path}: regions file not found") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise RegionError(f"{path}: not a readable JSON regions file ({exc})") from None
+    regs = doc.get("regions", doc) if isinstance(doc, dict) else None
+    if not isinstance(regs, dict) or "lit" not in regs or "shadow" not in regs:
+        raise RegionError(f'{path}: expected {{"lit": [...], "shadow": [...]}} '
+                          '(optionally under "regions")')
+    base = os.path.dirname(os.path.abspath(path))
+    return (parse_region_list(regs["lit"], "lit", base),
+            parse_region_list(regs["shadow"], "shadow", base), doc)
+
+
+# -------------------------------------------------------------- rasterising
+def _check_inside(region, frame_shape, name):
+    h, w = frame_shape
+    if isinstance(region, MaskRegion):
+        if region.mask.shape != (h, w):
+            raise RegionError(f"{name} mask {region.source} is {region.mask.shape[1]}x"
+                              f"{region.mask.shape[0]}, the image frame is {w}x{h}")
+        return
+    x0, y0, x1, y1 = region.bbox()
+    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+        raise RegionError(f"{name} region {region.to_dict()} is outside the image frame "
+                          f"(width {w}, height {h}; x = column, y = row)")
+
+
+def _rasterize_one(region, y0, x0, shape):
+    """Mask of `region` inside the frame window starting at (y0, x0)."""
+    if isinstance(region, Rect):
+        m = np.zeros(shape, bool)
+        m[region.y0 - y0:region.y1 - y0, region.x0 - x0:region.x1 - x0] = True
+        return m
+    if isinstance(region, Polygon):
+        from skimage.draw import polygon2mask
+        # polygon2mask tests integer positions: shift so those are our pixel centres
+        rc = np.array([[p[1] - y0 - 0.5, p[0] - x0 - 0.5] for p in region.points])
+        return polygon2mask(shape, rc)
+    return region.mask[y0:y0 + shape[0], x0:x0 + shape[1]].copy()
+
+
+def rasterize(regions, frame_shape, name="region"):
+    """Union of regions as a full-frame bool mask."""
+    wm = to_window_mask(regions, frame_shape, 1, name)
+    return wm.full(frame_shape)
+
+
+def to_window_mask(regions, frame_shape, scale=1, name="region"):
+    """Union of regions as a WindowMask in data pixels (frame pixels / `scale`).
+
+    In ``half`` mode (scale 2) a data pixel belongs to the region when all the
+    frame pixels it covers do.
+    """
+    for r in regions:
+        _check_inside(r, frame_shape, name)
+    boxes = np.array([r.bbox() for r in regions])
+    x0, y0 = int(boxes[:, 0].min()), int(boxes[:, 1].min())
+    x1, y1 = int(boxes[:, 2].max()), int(boxes[:, 3].max())
+    # align the window to the data grid
+    x0, y0 = x0 - x0 % scale, y0 - y0 % scale
+    x1, y1 = x1 + (-x1) % scale, y1 + (-y1) % scale
+    x1, y1 = min(x1, frame_shape[1]), min(y1, frame_shape[0])
+    shape = (y1 - y0, x1 - x0)
+    mask = np.zeros(shape, bool)
+    for r in regions:
+        mask |= _rasterize_one(r, y0, x0, shape)
+    if scale > 1:
+        hh, ww = shape[0] // scale, shape[1] // scale
+        mask = mask[: hh * scale, : ww * scale].reshape(hh, scale, ww, scale).all(axis=(1, 3))
+    wm = WindowMask(y0 // scale, y0 // scale + mask.shape[0], x0 // scale,
+                    x0 // scale + mask.shape[1], mask)
+    if wm.count == 0:
+        raise RegionError(f"{name} region selects no pixels"
+                          + (" at half size" if scale > 1 else ""))
+    return wm
+
+
+def check_disjoint(a, b):
+    """Raise RegionError when two WindowMasks share pixels."""
+    y0, y1 = max(a.y0, b.y0), min(a.y1, b.y1)
+    x0, x1 = max(a.x0, b.x0), min(a.x1, b.x1)
+    if y0 >= y1 or x0 >= x1:
+        return
+    ma = a.mask[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
+    mb = b.mask[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
+    n = int(np.count_nonzero(ma & mb))
+    if n:
+        raise RegionError(f"the lit and shadow regions overlap in {n} pixels; a pixel "
+                          "cannot be both: redraw them apart")
+
+
+# --------------------------------------------------------------- automatic
+@dataclass(frozen=True)
+class AutoRegions:
+    """Regions found by :func:`find_regions`, with what was left out and why.
+
+    Attributes
+    ----------
+    lit, shadow : WindowMask
+        Full-data windows.
+    labels : (m, n) uint8 ndarray
+        Block map: 0 not used, 1 shadow, 2 lit, 3 edge band (penumbra),
+        4 clipped, 5 noise floor.
+    block : int
+        Data pixels per label-map block along each axis.
+    threshold_log : float
+        Otsu threshold on the natural log of the block values.
+    separation : float
+        Distance between the two class means in pooled standard deviations.
+    band_blocks : int
+        Half-width of the excluded edge band. [blocks]
+    n_clipped_blocks : int
+        Blocks of the lit class left out because they clipped.
+    """
+
+    lit: WindowMask
+    shadow: WindowMask
+    labels: np.ndarray = field(repr=False)
+    block: int
+    threshold_log: float
+    separation: float
+    band_blocks: int
+    n_clipped_blocks: int = 0
+
+    LABELS = {0: "not used", 1: "shadow", 2: "lit", 3: "edge band", 4: "clipped",
+              5: "noise floor"}
+
+
+def _block_means(values, sat, block):
+    h, w = values.shape[0] // block, values.shape[1] // block
+    v = values[: h * block, : w * block].reshape(h, block, w, block)
+    s = sat[: h * block, : w * block].reshape(h, block, w, block)
+    return v.mean(axis=(1, 3), dtype=np.float64), s.any(axis=(1, 3))
+
+
+def find_regions(image, *, min_separation=3.5, min_fraction=0.03, band_px=None,
+                 target_blocks=300_000):
+    """Find a lit and a shadow region of the same surface automatically.
+
+    Blocks of the image (a whole number of CFA tiles, so channel gains average
+    out) are thresholded on log value with Otsu's method after a light
+    smoothing; the largest connected lit and shadow components are kept; a
+    band around the shadow edge (the penumbra and the smoothing's reach),
+    clipped blocks and blocks at the noise floor are left out.
+
+    Parameters
+    ----------
+    image : LinearImage
+    min_separation : float
+        Required distance between the class means in pooled standard
+        deviations of log value; below it there is no clear lit/shadow
+        structure (a Gaussian split at its mean gives 2.65).
+    min_fraction : float
+        Smallest area fraction of each class.
+    band_px : int, optional
+        Half-width of the excluded edge band in data pixels; default from the
+        measured width of the transition.
+    target_blocks : int
+        Work on about this many blocks (speed on large images).
+
+    Raises
+    ------
+    SegmentationError
+        When the image has no clear lit/shadow structure.
+    """
+    from scipy import ndimage
+    from skimage import filters, measure, morphology
+
+    period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
+    h, w = image.shape
+    block = period * max(1, int(math.ceil(math.sqrt(h * w / target_blocks) / period)))
+    if h // block < 8 or w // block < 8:
+        raise SegmentationError(f"image of {w}x{h} px is too small to find regions in; "
+                                "give --lit and --shadow rectangles")
+    means, sat = _block_means(image.data, image.saturated, block)
+    floor = max(float(np.percentile(means, 0.1)), 0.0)
+    positive = means > 0
+    if np.count_nonzero(positive) < 64:
+        raise SegmentationError("the image is black (no positive values): no lit/shadow structure")
+    logv = np.log(np.where(positive, means, np.min(means[positive])))
+    smooth = filters.gaussian(logv, sigma=1.0, preserve_range=True)
+    usable = positive & ~sat
+    vals = smooth[usable]
+    if vals.size < 64 or np.ptp(vals) < 1e-6:
+        raise SegmentationError("the image is uniform: no lit/shadow structure to find; "
+                                "give --lit and --shadow rectangles")
+    thr = float(filters.threshold_otsu(vals))
+    lo, hi = vals[vals <= thr], vals[vals > thr]
+    frac = min(lo.size, hi.size) / vals.size
+    pooled = math.sqrt((lo.var() + hi.var()) / 2.0) if lo.size > 1 and hi.size > 1 else 0.0
+    sep = (hi.mean() - lo.mean()) / pooled if pooled > 0 else float("inf")
+    if frac < min_fraction or not sep >= min_separation:
+        raise SegmentationError(
+            f"no clear lit/shadow structure (classes {sep:.2f} standard deviations apart, need "
+            f"{min_separation}; smaller class {100 * frac:.1f}% of the image): give --lit and "
+            "--shadow rectangles")
+
+    lit = (smooth > thr) & usable
+    shadow = (smooth <= thr) & positive
+    # clean-up: open, then keep the largest component of each class
+    fp = morphology.disk(1).astype(bool)
+    lit = _largest(ndimage.binary_opening(lit, fp), measure)
+    shadow = _largest(ndimage.binary_opening(shadow, fp), measure)
+    if not lit.any() or not shadow.any():
+        raise SegmentationError("the lit or the shadow class is only speckle: no clear "
+                                "lit/shadow structure")
+    # transition width: blocks whose smoothed log lies in the middle half between the classes
+    mid_lo = lo.mean() + 0.25 * (hi.mean() - lo.mean())
+    mid_hi = hi.mean() - 0.25 * (hi.mean() - lo.mean())
+    boundary = lit & ndimage.binary_dilation(shadow, np.ones((3, 3), bool))
+    edge_len = max(int(np.count_nonzero(boundary)), 1)
+    transition = float(np.count_nonzero((smooth > mid_lo) & (smooth < mid_hi))) / edge_len
+    if band_px is None:
+        band = int(math.ceil(transition)) + 3  # + the smoothing's reach
+    else:
+        band = int(math.ceil(band_px / block)) + 1
+    d_to_shadow = ndimage.distance_transform_edt(~shadow)
+    d_to_lit = ndimage.distance_transform_edt(~lit)
+    lit_final = lit & (d_to_shadow > band)
+    shadow_core = shadow & (d_to_lit > band)
+    noise_floor = shadow_core & (means <= max(floor, 0.0) + 1e-12)
+    shadow_final = shadow_core & ~noise_floor & ~sat
+    labels = np.zeros(means.shape, np.uint8)
+    labels[shadow_final] = 1
+    labels[lit_final] = 2
+    labels[(lit | shadow) & ~lit_final & ~shadow_final] = 3
+    labels[sat] = 4
+    labels[noise_floor] = 5
+    # clipped blocks that would have been lit: left out, but they bias what is left
+    n_clipped = int(np.count_nonzero(sat & (smooth > thr)))
+    if not lit_final.any() or not shadow_final.any():
+        raise SegmentationError("after leaving out the edge band nothing is left of the lit or "
+                                "shadow region: give --lit and --shadow rectangles")
+    return AutoRegions(lit=_upsample(lit_final, block, image.shape),
+                       shadow=_upsample(shadow_final, block, image.shape),
+                       labels=labels, block=block, threshold_log=thr, separation=float(sep),
+                       band_blocks=band, n_clipped_blocks=n_clipped)
+
+
+def _largest(mask, measure):
+    lab = measure.label(mask, connectivity=1)
+    if lab.max() == 0:
+        return mask
+    sizes = np.bincount(lab.ravel())
+    sizes[0] = 0
+    return lab == int(np.argmax(sizes))
+
+
+def _upsample(mask, block, shape):
+    ys, xs = np.nonzero(mask)
+    y0, y1 = int(ys.min()), int(ys.max()) + 1
+    x0, x1 = int(xs.min()), int(xs.max()) + 1
+    sub = mask[y0:y1, x0:x1]
+    full = np.repeat(np.repeat(sub, block, axis=0), block, axis=1)
+    return WindowMask(y0 * block, y1 * block, x0 * block, x1 * block, full)
