@@ -283,8 +283,9 @@ def _shading(spec):
 
 
 def _validate(spec, cam):
-    if spec.width < 16 or spec.height < 16 or spec.width % 2 or spec.height % 2:
-        raise InputValueError(f"image size must be even and at least 16x16, got "
+    # LibRaw refuses DNGs smaller than 22 px on a side
+    if spec.width < 32 or spec.height < 32 or spec.width % 2 or spec.height % 2:
+        raise InputValueError(f"image size must be even and at least 32x32, got "
                               f"{spec.width}x{spec.height}")
     if cam.cfa not in CFA_PATTERNS:
         raise InputValueError(f"unknown CFA pattern {cam.cfa!r}; use one of {', '.join(CFA_PATTERNS)}")
