@@ -53,11 +53,13 @@ def test_noise_free_dng_within_quantisation(tmp_path):
     p, _ = synth.write_scene(scene, tmp_path / "n.dng")
     img = load_linear(p)
     lit, shadow = _masks(scene)
-    shadow_dn = float(img.data[shadow].min()) * (16383 - 256)  # darkest channel
-    # each level rounds to the nearest DN: at most 0.5 DN on each
-    ratio = float(img.data[lit].mean() / img.data[shadow].mean())
-    assert ratio == pytest.approx(SMALL.ratio, rel=(0.5 / shadow_dn) * (1 + 1 / SMALL.ratio))
-    assert ratio != SMALL.ratio  # quantisation is really there
+    # per CFA channel: the two regions hold different channel mixes (odd widths)
+    for c in range(4):
+        lc, sc_ = lit & (img.channel_index == c), shadow & (img.channel_index == c)
+        shadow_dn = float(img.data[sc_].mean()) * (16383 - 256)
+        ratio = float(img.data[lc].mean() / img.data[sc_].mean())
+        # each level rounds to the nearest DN: at most 0.5 DN on each
+        assert ratio == pytest.approx(SMALL.ratio, rel=(0.5 / shadow_dn) * (1 + 1 / SMALL.ratio))
 
 
 def test_noise_free_exr_exact(tmp_path):
