@@ -314,7 +314,7 @@ def _block_means(values, sat, block):
     return v.mean(axis=(1, 3), dtype=np.float64), s.any(axis=(1, 3))
 
 
-def find_regions(image, *, min_separation=3.5, min_fraction=0.03, band_px=None,
+def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.03, band_px=None,
                  target_blocks=300_000):
     """Find a lit and a shadow region of the same surface automatically.
 
@@ -330,7 +330,11 @@ def find_regions(image, *, min_separation=3.5, min_fraction=0.03, band_px=None,
     min_separation : float
         Required distance between the class means in pooled standard
         deviations of log value; below it there is no clear lit/shadow
-        structure (a Gaussian split at its mean gives 2.65).
+        structure (a Gaussian split at its mean gives 2.65, a uniform ramp 3.46).
+    max_valley : float
+        Largest fraction of blocks within a tenth of the class gap of the
+        threshold: a real shadow edge leaves the valley almost empty (<= 4% on
+        the textured test scenes), a smooth ramp does not (10%).
     min_fraction : float
         Smallest area fraction of each class.
     band_px : int, optional
@@ -370,10 +374,12 @@ def find_regions(image, *, min_separation=3.5, min_fraction=0.03, band_px=None,
     frac = min(lo.size, hi.size) / vals.size
     pooled = math.sqrt((lo.var() + hi.var()) / 2.0) if lo.size > 1 and hi.size > 1 else 0.0
     sep = (hi.mean() - lo.mean()) / pooled if pooled > 0 else float("inf")
-    if frac < min_fraction or not sep >= min_separation:
+    valley = float(np.mean(np.abs(vals - thr) < 0.1 * (hi.mean() - lo.mean()))) if hi.size else 1.0
+    if frac < min_fraction or not sep >= min_separation or valley > max_valley:
         raise SegmentationError(
             f"no clear lit/shadow structure (classes {sep:.2f} standard deviations apart, need "
-            f"{min_separation}; smaller class {100 * frac:.1f}% of the image): give --lit and "
+            f"{min_separation}; {100 * valley:.1f}% of the image between them, at most "
+            f"{100 * max_valley:.0f}%; smaller class {100 * frac:.1f}%): give --lit and "
             "--shadow rectangles")
 
     lit = (smooth > thr) & usable
