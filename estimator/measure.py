@@ -337,9 +337,26 @@ def _method_mean(lit, shadow):
     return log_r, var, dof, per
 
 
-def _median_log_and_influence(values, tiles, n_tiles):
+def _grouped_median(values, step):
+    """Median of values quantised to `step`, interpolated within the median's bin.
+
+    Raw counts are integers; a plain median of low-noise data snaps to whole
+    DN and biases the ratio by up to 0.5 DN (measured: 3e-4 on the textbook
+    sample, ten standard errors). The grouped-data median of a histogram
+    removes that.
+    """
     n = values.size
-    m = float(np.median(values))
+    m0 = float(np.partition(values, n // 2)[n // 2])
+    if not step:
+        return float(np.median(values))
+    below = np.count_nonzero(values < m0 - step / 2)
+    at = np.count_nonzero(np.abs(values - m0) <= step / 2)
+    return m0 - step / 2 + (n / 2 - below) / max(at, 1) * step
+
+
+def _median_log_and_influence(values, tiles, n_tiles, step=None):
+    n = values.size
+    m = _grouped_median(values, step)
     if not m > 0:
         return float("nan"), np.zeros(n_tiles), m
     # density at the median from a quantile spacing of half-width n^(-1/5)/2 [2]_
@@ -364,8 +381,11 @@ def _method_median(image, lit_wm, shadow_wm, tile, C):
         a, b = cl == c, cs == c
         if not a.any() or not b.any():
             continue
-        ll, il, ml = _median_log_and_influence(vl[a], tl[a], gl)
-        ls, is_, ms = _median_log_and_influence(vs[b], ts[b], gs)
+        step = None
+        if image.is_mosaic and image._range_tile is not None:
+            step = float(image._range_tile[image.cfa_pattern == c][0])  # one DN
+        ll, il, ml = _median_log_and_influence(vl[a], tl[a], gl, step)
+        ls, is_, ms = _median_log_and_influence(vs[b], ts[b], gs, step)
         il, is_ = il[np.bincount(tl, minlength=gl) > 0], is_[np.bincount(ts, minlength=gs) > 0]
         per.append(dict(c=c, log=ll - ls, var=_cluster_var(il) + _cluster_var(is_), il=il,
                         is_=is_, ml=ml, ms=ms, dof=min(il.size, is_.size) - 1))

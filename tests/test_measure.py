@@ -1,0 +1,268 @@
+"""Ratio estimators: accuracy against truth, calibrated intervals, and every failure flag."""
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimator import synth
+from estimator.decode import LinearImage, Metadata, load_linear
+from estimator.errors import NoSunSignalError, RegionError
+from estimator.measure import METHODS, measure_ratio
+from estimator.pipeline import measure_photo
+from estimator.regions import Rect, parse_region_list, to_window_mask
+from estimator.sample import sample_path
+
+SMALL = synth.SceneSpec(width=128, height=96, occluder_height_px=100)
+
+
+def _image(counts, cam=synth.CameraSpec()):
+    """A mosaic LinearImage straight from counts (what load_linear makes of a DNG)."""
+    return LinearImage(
+        path=None, source_format="dng", mode="mosaic", frame_shape=counts.shape, scale=1,
+        cfa_pattern=synth.CFA_PATTERNS[cam.cfa], channel_names=("R", "G", "B", "G2"),
+        known_linear=True, approximate=False, metadata=Metadata(), _counts=counts,
+        _black_tile=cam.black_tile().astype(np.float32),
+        _range_tile=(1.0 / (cam.white_level - cam.black_tile())).astype(np.float32),
+        _saturation_tile=np.full((2, 2), cam.white_level, np.float32))
+
+
+def _masks(scene, image):
+    return tuple(to_window_mask(parse_region_list(scene.regions[k], k), image.frame_shape,
+                                image.scale, k) for k in ("lit", "shadow"))
+
+
+def _measure(scene, method="mean", counts=None, confidence=0.95):
+    img = _image(scene.counts if counts is None else counts, scene.camera)
+    lit, shadow = _masks(scene, img)
+    return measure_ratio(img, lit, shadow, method, confidence=confidence)
+
+
+# ------------------------------------------------------------------ accuracy
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["textbook", "realsun"])
+def test_bundled_samples_within_one_percent(name, method):
+    doc = json.loads(Path(sample_path(f"{name}.json")).read_text())
+    t = doc["truth"]
+    res = measure_photo(sample_path(f"{name}.dng"), regions_file=sample_path(f"{name}.json"),
+                        method=method, luminance_ratio=t["luminance_ratio"],
+                        sun_zenith_rad=math.radians(t["sun_zenith_deg"]))
+    m = res.measurement
+    assert m.ratio == pytest.approx(t["ratio"], rel=0.01)
+    # one fixed noise realisation: a 95% interval misses 1 time in 20 (the coverage
+    # test checks calibration), so here the truth must be within 4 standard errors
+    assert abs(math.log(m.ratio / t["ratio"])) < 4 * m.log_ratio_se
+    assert res.estimate.solid_angle_sr == pytest.approx(t["solid_angle_sr"], rel=0.02)
+    assert m.flags == ()
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("mode", ["mosaic", "rgb", "half"])
+def test_modes_and_methods_agree_on_textbook(method, mode):
+    res = measure_photo(sample_path("textbook.dng"), regions_file=sample_path("textbook.json"),
+                        method=method, mode=mode)
+    assert res.measurement.ratio == pytest.approx(5.0, rel=0.01)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_fresh_scene_noise_free_exact(method):
+    cam = synth.CameraSpec(gain_e_per_dn=None, read_noise_dn=0.0)
+    m = _measure(synth.render_scene(replace(SMALL, seed=3), cam), method)
+    # per channel ratios of quantised integer levels: within 0.5 DN of ~800 DN
+    assert m.ratio == pytest.approx(5.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_high_noise_truth_inside_interval(method):
+    cam = synth.CameraSpec(gain_e_per_dn=0.25, read_noise_dn=8.0)
+    # single realisations: a 99.9% interval (the 95% one's calibration is tested below)
+    m = _measure(synth.render_scene(synth.SceneSpec(width=256, height=192, seed=11), cam), method,
+                 confidence=0.999)
+    assert m.ratio_ci[0] <= 5.0 <= m.ratio_ci[1]
+    assert m.ratio_ci[1] - m.ratio_ci[0] > 1e-3  # a real, non-degenerate interval
+
+
+def test_textured_scene_mean_and_edge():
+    spec = synth.SceneSpec(width=480, height=320, texture="noise", texture_contrast=0.2,
+                           texture_scale_px=6, seed=8)
+    scene = synth.render_scene(spec, synth.CameraSpec())
+    for method in METHODS:
+        m = _measure(scene, method, confidence=0.999)
+        assert m.ratio_ci[0] <= 5.0 <= m.ratio_ci[1], method
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_interval_coverage_is_calibrated(method):
+    """200 noise realisations of a small scene: the 95% interval covers 90-98% of the time."""
+    cam = synth.CameraSpec(gain_e_per_dn=1.0, read_noise_dn=4.0)
+    hits = 0
+    for seed in range(200):
+        m = _measure(synth.render_scene(replace(SMALL, seed=seed), cam), method)
+        hits += m.ratio_ci[0] <= SMALL.ratio <= m.ratio_ci[1]
+    assert 0.90 <= hits / 200 <= 0.98
+
+
+def test_fast_and_generic_paths_agree():
+    """Rectangles on a Bayer mosaic read raw counts directly; a polygon takes the generic path."""
+    scene = synth.render_scene(synth.SceneSpec(width=256, height=192, seed=4),
+                               synth.CameraSpec(clip_fraction=0.05))
+    img = _image(scene.counts, scene.camera)
+    rect = to_window_mask([Rect(141, 9, 243, 181)], img.frame_shape)
+    poly = to_window_mask(parse_region_list([{"polygon": [[141, 9], [243, 9], [243, 181],
+                                                          [141, 181]]}], "lit"), img.frame_shape)
+    shadow = to_window_mask([Rect(9, 9, 115, 181)], img.frame_shape)
+    a, b = measure_ratio(img, rect, shadow), measure_ratio(img, poly, shadow)
+    assert rect.mask.all() and poly.count == rect.count
+    assert a.ratio == pytest.approx(b.ratio, rel=1e-9)
+    assert a.ratio_ci == pytest.approx(b.ratio_ci, rel=1e-9)
+    assert a.n_lit_saturated == b.n_lit_saturated > 0
+
+
+def test_per_channel_ratios_reported():
+    m = _measure(synth.render_scene(SMALL, synth.CameraSpec()))
+    assert [c.channel for c in m.channels] == ["R", "G", "B", "G2"]
+    for c in m.channels:
+        assert c.ratio == pytest.approx(5.0, rel=0.02)
+        assert c.ratio_ci[0] < c.ratio < c.ratio_ci[1]
+
+
+def test_auto_regions_pipeline_within_one_percent(tmp_path):
+    spec = synth.SceneSpec(width=480, height=320, texture="noise", texture_contrast=0.1, seed=6)
+    scene = synth.render_scene(spec, synth.CameraSpec(gain_e_per_dn=4.0, read_noise_dn=2.0))
+    p, _ = synth.write_scene(scene, tmp_path / "a.dng")
+    res = measure_photo(p, auto=True)
+    assert res.region_source == "auto"
+    assert res.measurement.ratio == pytest.approx(5.0, rel=0.01)
+
+
+# ---------------------------------------------------------------- failures
+def test_no_sun_signal_is_an_error():
+    path = sample_path("textbook.dng")
+    doc = json.loads(Path(sample_path("textbook.json")).read_text())
+    lit = parse_region_list(doc["regions"]["shadow"], "lit")  # swapped on purpose
+    shadow = parse_region_list(doc["regions"]["lit"], "shadow")
+    with pytest.raises(NoSunSignalError, match="no sun signal"):
+        measure_photo(path, lit=lit, shadow=shadow)
+
+
+def test_overlapping_regions_error():
+    img = _image(synth.render_scene(SMALL).counts)
+    a = to_window_mask([Rect(10, 10, 60, 60)], img.frame_shape)
+    b = to_window_mask([Rect(50, 10, 100, 60)], img.frame_shape)
+    with pytest.raises(RegionError, match="overlap"):
+        measure_ratio(img, a, b)
+
+
+def test_all_clipped_region_error():
+    scene = synth.render_scene(SMALL)
+    counts = scene.counts.copy()
+    counts[:, 64:] = 16383
+    with pytest.raises(RegionError, match="saturated"):
+        _measure(scene, counts=counts)
+
+
+def test_edge_method_needs_facing_regions():
+    img = _image(synth.render_scene(synth.SceneSpec(width=512, height=96)).counts)
+    lit = to_window_mask([Rect(440, 8, 500, 88)], img.frame_shape)
+    shadow = to_window_mask([Rect(8, 8, 60, 88)], img.frame_shape)
+    with pytest.raises(RegionError, match="face each other"):
+        measure_ratio(img, lit, shadow, "edge")
+    measure_ratio(img, lit, shadow, "mean")  # the others do not care
+
+
+def test_unknown_method():
+    img = _image(synth.render_scene(SMALL).counts)
+    a = to_window_mask([Rect(70, 8, 120, 88)], img.frame_shape)
+    b = to_window_mask([Rect(8, 8, 58, 88)], img.frame_shape)
+    with pytest.raises(RegionError, match="unknown method"):
+        measure_ratio(img, a, b, "mode")
+
+
+# -------------------------------------------------------------------- flags
+def _flags(scene, method="mean", counts=None):
+    return _measure(scene, method, counts).flag_names
+
+
+def test_clean_scene_raises_no_flag():
+    assert _flags(synth.render_scene(synth.SceneSpec(width=256, height=192))) == []
+
+
+def test_flag_clipped():
+    spec = synth.SceneSpec(width=256, height=192, texture="noise", texture_contrast=0.3)
+    assert "clipped" in _flags(synth.render_scene(spec, synth.CameraSpec(clip_fraction=0.1)))
+    fine = synth.render_scene(spec, synth.CameraSpec(lit_level=0.2))
+    assert fine.clipped_fraction_lit == 0
+    assert "clipped" not in _flags(fine)
+
+
+def test_flag_low_snr():
+    spec = synth.SceneSpec(width=256, height=192)
+    dark = synth.CameraSpec(lit_level=0.004, gain_e_per_dn=0.25, read_noise_dn=8.0)
+    assert "low_snr" in _flags(synth.render_scene(spec, dark))
+    assert "low_snr" not in _flags(synth.render_scene(spec, replace(dark, lit_level=0.45)))
+
+
+def test_flag_few_pixels():
+    scene = synth.render_scene(SMALL)
+    img = _image(scene.counts)
+    small = measure_ratio(img, to_window_mask([Rect(80, 40, 90, 50)], img.frame_shape),
+                          to_window_mask([Rect(20, 40, 30, 50)], img.frame_shape))
+    assert "few_pixels" in small.flag_names
+    assert "few_pixels" not in _flags(synth.render_scene(synth.SceneSpec(width=256, height=192)))
+
+
+def test_flag_nonlinear():
+    res = measure_photo(sample_path("textbook_display.jpg"),
+                        regions_file=sample_path("textbook_display.json"), assume_srgb=True)
+    assert "nonlinear" in res.measurement.flag_names
+    # and the number is off: camera tone curves are not sRGB
+    assert abs(res.measurement.ratio / 5.0 - 1) > 0.05
+    res = measure_photo(sample_path("textbook.dng"), regions_file=sample_path("textbook.json"))
+    assert "nonlinear" not in res.measurement.flag_names
+
+
+def test_flag_channel_disagreement():
+    scene = synth.render_scene(synth.SceneSpec(width=256, height=192))
+    counts = scene.counts.astype(float)
+    chan = np.tile(synth.CFA_PATTERNS["RGGB"], (96, 64))
+    blue = (chan == 2)
+    counts[:, :128][blue[:, :128]] = 256 + (counts[:, :128][blue[:, :128]] - 256) * 1.15  # bluish sky
+    counts = np.rint(counts).astype(np.uint16)
+    assert "channel_disagreement" in _flags(scene, counts=counts)
+    assert "channel_disagreement" not in _flags(scene)
+
+
+def test_flag_mixed_materials():
+    spec = synth.SceneSpec(width=256, height=192, texture="uniform")
+    scene = synth.render_scene(spec, synth.CameraSpec(lit_level=0.3))
+    counts = scene.counts.astype(float)
+    # the lit region's lower half is another, brighter material; the shadow is one material
+    counts[96:, 128:] = 256 + (counts[96:, 128:] - 256) * 1.8
+    counts = np.rint(counts).astype(np.uint16)
+    assert "mixed_materials" in _flags(scene, counts=counts)
+    assert "mixed_materials" not in _flags(scene)
+    # the same surface textured on both sides is not "mixed"
+    tex = synth.render_scene(replace(spec, texture="tiles", texture_contrast=0.35,
+                                     texture_scale_px=24), synth.CameraSpec())
+    assert "mixed_materials" not in _flags(tex)
+
+
+def test_flag_ratio_near_one():
+    spec = replace(SMALL, solid_angle_sr=2e-9)  # ratio 1.0002: a faint sun in heavy noise
+    cam = synth.CameraSpec(gain_e_per_dn=0.25, read_noise_dn=8.0)
+    m = _measure(synth.render_scene(spec, cam))
+    assert "ratio_near_one" in m.flag_names
+    assert "ratio_near_one" not in _flags(synth.render_scene(SMALL, cam))
+
+
+def test_flags_are_printed_and_serialised():
+    res = measure_photo(sample_path("hard.dng"), regions_file=sample_path("hard.json"))
+    d = res.to_dict()
+    assert "clipped" in d["flags"]
+    assert any("saturated" in msg for msg in d["flag_messages"])
+    for key in ("ratio", "ratio_ci", "solid_angle_sr", "solid_angle_ci_sr",
+                "angular_diameter_deg", "method", "model", "flags", "n_lit", "n_shadow"):
+        assert key in d
