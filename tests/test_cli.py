@@ -1,0 +1,194 @@
+"""The command line: outputs, JSON keys, exit codes, one-line errors, no overwrites."""
+
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from estimator.cli import main
+from estimator.sample import sample_path
+
+
+def run(*argv):
+    out = io.StringIO()
+    code = main(list(argv), out=out)
+    return code, out.getvalue()
+
+
+def run_process(*argv, cwd=None):
+    """Run as a user would, in a child process: exit code, stdout, stderr."""
+    p = subprocess.run([sys.executable, "-m", "estimator", *argv], capture_output=True,
+                       text=True, cwd=cwd, timeout=120)
+    return p.returncode, p.stdout, p.stderr
+
+
+# --------------------------------------------------------------------- solve
+def test_solve_textbook():
+    code, out = run("solve", "--ratio", "5")
+    assert code == 0
+    assert "4.189e-05 sr" in out and "0.4184 deg" in out
+    assert "0.617 x the real sun" in out and "textbook" in out
+
+
+def test_solve_json_keys_and_values():
+    code, out = run("solve", "--ratio", "5", "--ratio-ci", "4.5", "5.5", "--json")
+    d = json.loads(out)
+    assert code == 0
+    assert d["solid_angle_sr"] == pytest.approx(4 * math.pi / 300000)
+    assert d["angular_diameter_deg"] == pytest.approx(0.4184, abs=1e-4)
+    assert d["ratio"] == 5 and d["luminance_ratio"] == 300000 and d["model"] == "textbook"
+    assert d["solid_angle_ci_sr"] == pytest.approx([math.pi * 3.5 / 3e5, math.pi * 4.5 / 3e5])
+
+
+def test_solve_with_elevation_and_view_factors():
+    _, out = run("solve", "--ratio", "9", "--sun-elevation", "60", "--json")
+    d = json.loads(out)
+    assert d["model"] == "incidence" and d["sun_incidence_deg"] == pytest.approx(30)
+    assert d["solid_angle_sr"] == pytest.approx(math.pi * 8 / (3e5 * math.cos(math.radians(30))))
+    _, out = run("solve", "--ratio", "5", "--sky-view-shadow", "0.8", "--json")
+    assert json.loads(out)["model"] == "sky_view"
+
+
+def test_solve_k_interval():
+    _, out = run("solve", "--ratio", "5", "--luminance-ratio-ci", "2e5", "4e5", "--json")
+    d = json.loads(out)
+    assert d["solid_angle_ci_sr"] == pytest.approx([math.pi * 4 / 4e5, math.pi * 4 / 2e5])
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["solve", "--ratio", "0.8"], "no sun signal"),
+    (["solve", "--ratio", "1"], "not darker"),
+    (["solve", "--ratio", "5", "--sun-zenith", "95"], "< 90 deg"),
+    (["solve", "--ratio", "5", "--sun-zenith", "90"], "< 90 deg"),
+    (["solve", "--ratio", "5", "-K", "-3"], "luminance ratio"),
+    (["solve", "--ratio", "nan"], "must be finite"),
+    (["solve", "--ratio", "abc"], "not a number"),
+    (["solve"], "required"),
+    (["solve", "--ratio", "5", "--ratio-ci", "6", "7"], "outside --ratio-ci"),
+    (["solve", "--ratio", "5", "--sun-zenith", "10", "--sun-elevation", "80"], "not allowed"),
+    (["measure", "/no/such/photo.dng", "--auto"], "file not found"),
+    (["frobnicate"], "invalid choice"),
+])
+def test_bad_input_exit_2_one_line(argv, needle):
+    code, out, err = run_process(*argv)
+    assert code == 2
+    assert needle in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert out == ""
+
+
+# ------------------------------------------------------------------- measure
+def test_measure_json_keys():
+    code, out = run("measure", sample_path("textbook.dng"), "--regions",
+                    sample_path("textbook.json"), "--json")
+    d = json.loads(out)
+    assert code == 0
+    for key in ("ratio", "ratio_ci", "solid_angle_sr", "solid_angle_ci_sr",
+                "angular_diameter_deg", "method", "model", "flags", "n_lit", "n_shadow"):
+        assert key in d
+    assert d["ratio"] == pytest.approx(5.0, rel=0.01) and d["flags"] == []
+    assert d["ratio_ci"][0] < d["ratio"] < d["ratio_ci"][1]
+
+
+def test_measure_rectangles_and_text():
+    doc = json.loads(Path(sample_path("textbook.json")).read_text())
+    lit = ",".join(map(str, doc["regions"]["lit"][0]["rect"]))
+    shadow = ",".join(map(str, doc["regions"]["shadow"][0]["rect"]))
+    code, out = run("measure", sample_path("textbook.dng"), "--lit", lit, "--shadow", shadow,
+                    "--method", "median")
+    assert code == 0
+    assert "ratio (median):" in out and "solid angle:" in out and "flags:             none" in out
+    assert "per channel:" in out and "model:             textbook" in out
+
+
+def test_measure_auto():
+    code, out = run("measure", sample_path("realsun.dng"), "--auto", "--sun-zenith", "22.5",
+                    "-K", "400000", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["region_source"] == "auto" and d["model"] == "incidence"
+    assert d["solid_angle_sr"] == pytest.approx(6.8e-5, rel=0.02)
+
+
+def test_measure_prints_flags():
+    code, out = run("measure", sample_path("hard.dng"), "--regions", sample_path("hard.json"))
+    assert code == 0 and "- clipped:" in out
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--lit", "0,0,900,10", "--shadow", "0,20,10,30"], "outside the image frame"),
+    (["--lit", "0,0,100,100", "--shadow", "50,50,150,150"], "overlap"),
+    (["--lit", "0,0,100,100"], "both a --lit and a --shadow"),
+    ([], "no regions"),
+    (["--auto", "--lit", "0,0,10,10", "--shadow", "20,20,30,30"], "one way only"),
+    (["--lit", "30,30,10,10", "--shadow", "0,0,5,5"], "empty"),
+])
+def test_measure_bad_regions(extra, needle):
+    code, out, err = run_process("measure", sample_path("textbook.dng"), *extra)
+    assert code == 2 and needle in err and "Traceback" not in err
+
+
+def test_measure_refuses_jpeg_then_flags_it():
+    code, _, err = run_process("measure", sample_path("textbook_display.jpg"), "--regions",
+                               sample_path("textbook_display.json"))
+    assert code == 2 and "display encoded" in err
+    code, out = run("measure", sample_path("textbook_display.jpg"), "--regions",
+                    sample_path("textbook_display.json"), "--assume-srgb", "--json")
+    assert code == 0 and "nonlinear" in json.loads(out)["flags"]
+
+
+def test_measure_auto_refuses_uniform(tmp_path):
+    code, _ = run("synth", "-o", str(tmp_path / "u.dng"), "--ratio", "1.0000001",
+                  "--noise", "none")
+    code, _, err = run_process("measure", str(tmp_path / "u.dng"), "--auto")
+    assert code == 2 and "lit/shadow structure" in err
+
+
+# --------------------------------------------------------------------- synth
+def test_synth_writes_and_refuses_overwrite(tmp_path):
+    target = tmp_path / "s.dng"
+    code, out = run("synth", "-o", str(target), "--ratio", "7", "--size", "200x160",
+                    "--cfa", "BGGR", "--texture", "noise", "--seed", "3")
+    assert code == 0 and "ratio 7" in out
+    side = json.loads((tmp_path / "s.json").read_text())
+    assert side["truth"]["ratio"] == pytest.approx(7.0)
+    assert side["camera"]["cfa"] == "BGGR" and side["scene"]["width"] == 200
+    before = target.read_bytes()
+    code, _, err = run_process("synth", "-o", str(target), "--ratio", "3")
+    assert code == 2 and "--force" in err and target.read_bytes() == before
+    code, _ = run("synth", "-o", str(target), "--ratio", "3", "--force")
+    assert code == 0 and target.read_bytes() != before
+
+
+def test_synth_then_measure_round_trip(tmp_path):
+    target = tmp_path / "r.dng"
+    run("synth", "-o", str(target), "--solid-angle", "6.8e-5", "-K", "300000",
+        "--sun-zenith", "30", "--noise", "low")
+    code, out = run("measure", str(target), "--regions", str(tmp_path / "r.json"),
+                    "--sun-zenith", "30", "--json")
+    assert json.loads(out)["solid_angle_sr"] == pytest.approx(6.8e-5, rel=0.01)
+
+
+def test_synth_bad_output(tmp_path):
+    code, _, err = run_process("synth", "-o", str(tmp_path / "x.bmp"))
+    assert code == 2 and "must end in one of" in err
+    code, _, err = run_process("synth", "-o", str(tmp_path / "no" / "dir" / "x.dng"))
+    assert code == 2 and "does not exist" in err
+
+
+# ---------------------------------------------------------------------- demo
+def test_demo_from_another_directory(tmp_path):
+    code, out, err = run_process("demo", cwd=tmp_path)
+    assert code == 0, err
+    assert "textbook" in out and "truth:" in out and "ratio (mean):" in out
+    assert list(tmp_path.iterdir()) == []  # wrote nothing
+
+
+def test_demo_json():
+    code, out = run("demo", "--json")
+    d = json.loads(out)
+    assert d["truth"]["ratio"] == 5 and d["ratio"] == pytest.approx(5, rel=0.01)
