@@ -391,18 +391,12 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     if not lit.any() or not shadow.any():
         raise SegmentationError("the lit or the shadow class is only speckle: no clear "
                                 "lit/shadow structure")
-    # transition width: blocks whose smoothed log lies in the middle half between the classes
-    mid_lo = lo.mean() + 0.25 * (hi.mean() - lo.mean())
-    mid_hi = hi.mean() - 0.25 * (hi.mean() - lo.mean())
-    boundary = lit & ndimage.binary_dilation(shadow, np.ones((3, 3), bool))
-    edge_len = max(int(np.count_nonzero(boundary)), 1)
-    transition = float(np.count_nonzero((smooth > mid_lo) & (smooth < mid_hi))) / edge_len
-    if band_px is None:
-        band = int(math.ceil(transition)) + 3  # + the smoothing's reach
-    else:
-        band = int(math.ceil(band_px / block)) + 1
     d_to_shadow = ndimage.distance_transform_edt(~shadow)
     d_to_lit = ndimage.distance_transform_edt(~lit)
+    if band_px is None:
+        band = _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit) + 2
+    else:
+        band = int(math.ceil(band_px / block)) + 1
     lit_final = lit & (d_to_shadow > band)
     shadow_core = shadow & (d_to_lit > band)
     noise_floor = shadow_core & (means <= max(floor, 0.0) + 1e-12)
@@ -422,6 +416,32 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
                        shadow=_upsample(shadow_final, block, image.shape),
                        labels=labels, block=block, threshold_log=thr, separation=float(sep),
                        band_blocks=band, n_clipped_blocks=n_clipped)
+
+
+def _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit, reach=40):
+    """Half-width of the edge transition, from the median profile across the boundary.
+
+    Medians over all blocks at each distance from the other class are blind to
+    texture; the transition ends where the profile flattens (its step per
+    block below 0.2% of the class gap for three blocks running), which a slow
+    vignetting or sky gradient does not delay. [blocks]
+    """
+    gap = abs(float(np.median(smooth[lit])) - float(np.median(smooth[shadow])))
+    width = 1
+    for mask, dist in ((lit, d_to_shadow), (shadow, d_to_lit)):
+        d = np.rint(dist[mask]).astype(int)
+        v = smooth[mask]
+        near = d <= reach
+        if near.sum() < 16:
+            continue
+        d, v = d[near], v[near]
+        prof = np.array([np.median(v[d == k]) if np.any(d == k) else np.nan
+                         for k in range(1, reach + 1)])
+        flat = np.abs(np.diff(prof)) < 0.002 * gap
+        run = flat[:-2] & flat[1:-1] & flat[2:]
+        idx = np.flatnonzero(run)
+        width = max(width, int(idx[0]) + 1 if idx.size else reach)
+    return width
 
 
 def _largest(mask, measure):

@@ -1,0 +1,327 @@
+"""Report figures: the only module that draws. Functions take results and return Figures.
+
+Colours are the Okabe-Ito palette (safe for the common colour-vision
+deficiencies); every figure is drawn headless (Agg) and is deterministic for
+the same input (no dates in PDF/SVG metadata, fixed SVG ids).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ._io import atomic_path
+from .constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from .errors import EstimatorError
+
+__all__ = ["measurement_figure", "pitfall_figure", "save_figure", "COLORS"]
+
+#: Okabe-Ito colours by role.
+COLORS = {
+    "lit": "#E69F00",        # orange
+    "shadow": "#0072B2",     # blue
+    "clipped": "#D55E00",    # vermillion
+    "band": "#F0E442",       # yellow
+    "floor": "#CC79A7",      # reddish purple
+    "truth": "#009E73",      # bluish green
+    "sun": "#000000",
+    "textbook": "#56B4E9",   # sky blue
+}
+FORMATS = (".png", ".pdf", ".svg")
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "module://matplotlib_inline.backend_inline"):
+        try:
+            matplotlib.use("Agg")
+        except Exception:  # noqa: BLE001 - an interactive session keeps its backend
+            pass
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _display_image(image, max_px=1200):
+    """Tone-mapped (display only) grey image, binned over CFA cells, and its frame extent."""
+    data = image.data
+    period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
+    f = period * max(1, int(math.ceil(max(data.shape) / max_px / period)))
+    h, w = data.shape[0] // f, data.shape[1] // f
+    binned = data[: h * f, : w * f].reshape(h, f, w, f).mean(axis=(1, 3))
+    hi = 1.25 * float(np.percentile(binned, 99.5)) or 1.0  # headroom: lit is not pure white
+    disp = np.sqrt(np.clip(binned / hi, 0.0, 1.0))
+    s = image.scale
+    extent = (0, w * f * s, h * f * s, 0)
+    return disp, extent
+
+
+def _outline(ax, wm, scale, color, gid, label):
+    """Draw a region's outline in frame coordinates; tag it with `gid`."""
+    import matplotlib.patches as mpatches
+
+    if wm.mask.all():
+        r = mpatches.Rectangle((wm.x0 * scale, wm.y0 * scale), (wm.x1 - wm.x0) * scale,
+                               (wm.y1 - wm.y0) * scale, fill=False, lw=1.8, ec=color, label=label)
+        r.set_gid(gid)
+        ax.add_patch(r)
+        return
+    m = wm.mask
+    # contour the mask at half level, on a grid of pixel centres
+    ys = (np.arange(wm.y0, wm.y1) + 0.5) * scale
+    xs = (np.arange(wm.x0, wm.x1) + 0.5) * scale
+    step = max(1, int(max(m.shape) / 800))
+    cs = ax.contour(xs[::step], ys[::step], m[::step, ::step].astype(float), levels=[0.5],
+                    colors=[color], linewidths=1.8)
+    cs.set_gid(gid)
+    ax.plot([], [], color=color, lw=1.8, label=label)
+
+
+def _mark_pixels(ax, mask_full, extent, color, label, gid):
+    """Overlay a boolean frame mask (saturated pixels ...) in one colour."""
+    from matplotlib.colors import ListedColormap
+
+    if not mask_full.any():
+        return
+    ax.imshow(np.ma.masked_where(~mask_full, mask_full), cmap=ListedColormap([color]),
+              extent=extent, interpolation="nearest", alpha=0.9, vmin=0, vmax=1).set_gid(gid)
+    ax.plot([], [], "s", color=color, label=label)
+
+
+def _region_sample(image, wm, limit=200_000, seed=0):
+    """Unsaturated values of a region, green/luminance channel, subsampled for histograms."""
+    vals, sat, chans = image.window(wm.y0, wm.y1, wm.x0, wm.x1)
+    use = wm.mask & ~sat
+    if chans is not None:
+        use &= (chans == 1)
+    v = vals[use]
+    v = v[v > 0]
+    if v.size > limit:
+        v = np.random.default_rng(seed).choice(v, limit, replace=False)
+    return v
+
+
+def measurement_figure(result, *, truth=None):
+    """The figure a user looks at after ``sunangle measure``.
+
+    Parameters
+    ----------
+    result : PhotoResult
+        From :func:`estimator.pipeline.measure_photo`.
+    truth : dict, optional
+        Known truth (``ratio``, ``solid_angle_sr``); defaults to the sidecar's.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    truth = truth if truth is not None else result.truth
+    img, m, est = result.image, result.measurement, result.estimate
+    auto = result.auto is not None
+    fig = plt.figure(figsize=(14, 8.5), layout="constrained")
+    gs = fig.add_gridspec(2, 3 if auto else 2, height_ratios=[1.25, 1])
+    ax_img = fig.add_subplot(gs[0, 0])
+    ax_seg = fig.add_subplot(gs[0, 1]) if auto else None
+    ax_hist = fig.add_subplot(gs[0, -1])
+    ax_ratio = fig.add_subplot(gs[1, 0])
+    ax_sun = fig.add_subplot(gs[1, 1:] if auto else gs[1, 1])
+
+    # --- image with regions and excluded pixels
+    disp, extent = _display_image(img)
+    ax_img.imshow(disp, cmap="gray", extent=extent, interpolation="nearest", vmin=0, vmax=1)
+    s = img.scale
+    _outline(ax_img, result.lit, s, COLORS["lit"], "region-lit", f"lit ({m.n_lit} px)")
+    _outline(ax_img, result.shadow, s, COLORS["shadow"], "region-shadow",
+             f"shadow ({m.n_shadow} px)")
+    sat = img.saturated
+    if s > 1:
+        sat = np.repeat(np.repeat(sat, s, axis=0), s, axis=1)
+    _mark_pixels(ax_img, sat, (0, sat.shape[1], sat.shape[0], 0), COLORS["clipped"],
+                 f"clipped ({int(img.saturated.sum())} px, left out)", "excluded-clipped")
+    if auto:
+        lab = result.auto.labels
+        band = np.kron(lab == 3, np.ones((result.auto.block * s,) * 2, bool))
+        _mark_pixels(ax_img, band, (0, band.shape[1], band.shape[0], 0), COLORS["band"],
+                     "edge band (penumbra, left out)", "excluded-band")
+    ax_img.set_title(f"{os.path.basename(img.path or 'image')}: {img.source_format}, "
+                     f"{img.mode} mode\n(display: sqrt tone map; analysis is linear)")
+    ax_img.set_xlabel("x (column) [px]")
+    ax_img.set_ylabel("y (row) [px]")
+    ax_img.legend(loc="lower left", fontsize=8, framealpha=0.85)
+
+    # --- segmentation map
+    if auto:
+        from matplotlib.colors import ListedColormap
+
+        a = result.auto
+        cmap = ListedColormap(["#FFFFFF", COLORS["shadow"], COLORS["lit"], COLORS["band"],
+                               COLORS["clipped"], COLORS["floor"]])
+        h, w = a.labels.shape
+        ax_seg.imshow(a.labels, cmap=cmap, vmin=-0.5, vmax=5.5, interpolation="nearest",
+                      extent=(0, w * a.block * s, h * a.block * s, 0)).set_gid("segmentation")
+        for k, name in a.LABELS.items():
+            ax_seg.plot([], [], "s", color=cmap(k), label=name, mec="0.5")
+        ax_seg.legend(loc="lower left", fontsize=8, framealpha=0.85)
+        ax_seg.set_title(f"automatic regions: Otsu on log value\nclasses {a.separation:.1f} "
+                         f"sd apart; edge band {a.band_blocks} blocks of {a.block} px")
+        ax_seg.set_xlabel("x (column) [px]")
+        ax_seg.set_ylabel("y (row) [px]")
+
+    # --- histograms of log values
+    lv, sv = _region_sample(img, result.lit), _region_sample(img, result.shadow, seed=1)
+    chan = "green channel" if img.is_mosaic else "luminance"
+    both = np.log10(np.concatenate([lv, sv])) if lv.size and sv.size else np.array([0.0])
+    bins = np.linspace(both.min(), both.max() + 1e-9, 120)
+    for v, key, name in ((lv, "lit", "lit"), (sv, "shadow", "shadow")):
+        if v.size:
+            ax_hist.hist(np.log10(v), bins=bins, color=COLORS[key], alpha=0.75, label=name)
+            ax_hist.axvline(np.log10(v.mean()), color=COLORS[key], lw=1.5, ls="-")
+            ax_hist.axvline(np.log10(np.median(v)), color=COLORS[key], lw=1.5, ls="--")
+    ax_hist.plot([], [], color="0.3", ls="-", label="mean")
+    ax_hist.plot([], [], color="0.3", ls="--", label="median")
+    ax_hist.set_xlabel(f"log10 value ({chan}; 1.0 = white level)")
+    ax_hist.set_ylabel("pixels per bin")
+    ax_hist.set_title(f"region values: the ratio is their gap\nlog10 r = {math.log10(m.ratio):.4f}")
+    ax_hist.legend(fontsize=8)
+
+    # --- ratio with interval, per channel
+    names = [c.channel for c in m.channels] + ["combined"]
+    vals = [c.ratio for c in m.channels] + [m.ratio]
+    los = [c.ratio_ci[0] for c in m.channels] + [m.ratio_ci[0]]
+    his = [c.ratio_ci[1] for c in m.channels] + [m.ratio_ci[1]]
+    y = np.arange(len(names))
+    err = np.array([np.array(vals) - np.array(los), np.array(his) - np.array(vals)])
+    ax_ratio.errorbar(vals, y, xerr=err, fmt="o", color="0.2", capsize=4, gid="ratio-points")
+    ax_ratio.axvspan(m.ratio_ci[0], m.ratio_ci[1], color=COLORS["lit"], alpha=0.25,
+                     label=f"{100 * m.confidence:.0f}% interval")
+    if truth and "ratio" in truth:
+        ax_ratio.axvline(truth["ratio"], color=COLORS["truth"], lw=2, label="truth")
+    ax_ratio.set_yticks(y, names)
+    ax_ratio.set_xlabel("lit / shadow ratio r [unitless]")
+    ax_ratio.set_title(f"ratio ({m.method} method): {m.ratio:.4f} "
+                       f"[{m.ratio_ci[0]:.4f}, {m.ratio_ci[1]:.4f}]")
+    ax_ratio.legend(fontsize=8, loc="best")
+    ax_ratio.margins(x=0.3)
+
+    # --- solid angle against the real sun, model, flags
+    _sun_panel(ax_sun, est, m, truth)
+    fig.suptitle("sun solid angle from a lit/shadow ratio", fontsize=14)
+    return fig
+
+
+def _sun_panel(ax, est, m, truth):
+    om = est.solid_angle_sr
+    ci = est.solid_angle_ci_sr
+    ax.set_yticks([])
+    ax.errorbar([om], [0.62], xerr=[[om - ci[0]], [ci[1] - om]] if ci else None, fmt="o",
+                color="0.1", capsize=5, ms=8, label="this photo", gid="solid-angle")
+    ax.axvline(SUN_SOLID_ANGLE_SR, color=COLORS["sun"], ls="--", lw=1.5,
+               label=f"real sun {SUN_SOLID_ANGLE_SR:.3g} sr")
+    ax.axvline(4 * math.pi / TEXTBOOK_LUMINANCE_RATIO, color=COLORS["textbook"], ls=":", lw=2,
+               label="textbook 4\u03c0/300000")
+    if truth and "solid_angle_sr" in truth:
+        ax.axvline(truth["solid_angle_sr"], color=COLORS["truth"], lw=2, alpha=0.7,
+                   label="truth (synthetic)")
+    lo = min(om if not ci else ci[0], SUN_SOLID_ANGLE_SR, 4 * math.pi / 3e5)
+    hi = max(om if not ci else ci[1], SUN_SOLID_ANGLE_SR)
+    ax.set_xlim(max(0.0, lo - 0.25 * (hi - lo) - 1e-6), hi + 0.25 * (hi - lo) + 1e-6)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("sun solid angle \u03a9 [sr]")
+    ax.legend(fontsize=8, loc="upper right")
+    d = est.to_dict()
+    lines = [
+        f"\u03a9 = {om:.4g} sr" + (f"  [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else ""),
+        f"angular diameter {d['angular_diameter_deg']:.4f} deg (real sun "
+        f"{math.degrees(SUN_ANGULAR_DIAMETER_RAD):.3f} deg); {d['relative_to_sun']:.3f} x the real sun",
+        f"model: {d['model']}: {d['model_reason']}",
+        f"K = {d['luminance_ratio']:.6g}",
+        "flags: " + (", ".join(m.flag_names) if m.flags else "none"),
+    ]
+    ax.text(0.01, 0.02, "\n".join(_wrap(t, 110) for t in lines), transform=ax.transAxes,
+            fontsize=9, va="bottom", family="monospace", gid="summary-text")
+    ax.set_title("solid angle against the real sun")
+
+
+def _wrap(text, width):
+    import textwrap
+    return "\n   ".join(textwrap.wrap(text, width)) or text
+
+
+def pitfall_figure():
+    """The JPEG-vs-RAW pitfall on the bundled pair: the same scene, linear and display encoded.
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, str)
+        The figure and a one-paragraph summary with the numbers.
+    """
+    from .pipeline import measure_photo
+    from .sample import sample_path
+
+    plt = _plt()
+    raw = measure_photo(sample_path("textbook.dng"), regions_file=sample_path("textbook.json"))
+    naive = measure_photo(sample_path("textbook_display.jpg"),
+                          regions_file=sample_path("textbook_display.json"), assume_linear=True)
+    srgb = measure_photo(sample_path("textbook_display.jpg"),
+                         regions_file=sample_path("textbook_display.json"), assume_srgb=True)
+    truth = raw.truth
+    fig = plt.figure(figsize=(14, 5.2), layout="constrained")
+    gs = fig.add_gridspec(1, 3, width_ratios=[1, 1, 1.2])
+    for k, (res, title) in enumerate(((raw, "RAW (DNG), decoded linearly"),
+                                      (naive, "camera JPEG, values taken as linear"))):
+        ax = fig.add_subplot(gs[0, k])
+        disp, extent = _display_image(res.image)
+        if res.image.source_format == "jpeg":
+            disp = res.image.data / max(float(res.image.data.max()), 1e-9)  # as a viewer shows it
+        ax.imshow(disp, cmap="gray", extent=extent, vmin=0, vmax=1)
+        _outline(ax, res.lit, res.image.scale, COLORS["lit"], "region-lit", "lit")
+        _outline(ax, res.shadow, res.image.scale, COLORS["shadow"], "region-shadow", "shadow")
+        ax.set_title(f"{title}\nratio {res.measurement.ratio:.3f}, \u03a9 = "
+                     f"{res.estimate.solid_angle_sr:.3g} sr")
+        ax.set_xlabel("x (column) [px]")
+        ax.set_ylabel("y (row) [px]")
+        ax.legend(loc="lower left", fontsize=8)
+    ax = fig.add_subplot(gs[0, 2])
+    labels = ["RAW, linear", "JPEG as linear", "JPEG, inverse sRGB"]
+    results = [raw, naive, srgb]
+    oms = [r.estimate.solid_angle_sr for r in results]
+    colors = [COLORS["truth"], COLORS["clipped"], COLORS["lit"]]
+    bars = ax.barh(labels, oms, color=colors, gid="pitfall-bars")
+    for b, r in zip(bars, results):
+        ax.text(b.get_width(), b.get_y() + b.get_height() / 2,
+                f" r={r.measurement.ratio:.2f}, {r.estimate.solid_angle_sr / truth['solid_angle_sr'] - 1:+.0%}",
+                va="center", fontsize=9)
+    ax.axvline(truth["solid_angle_sr"], color="0.1", ls="--", label=f"truth {truth['solid_angle_sr']:.3g} sr")
+    ax.set_xlabel("sun solid angle \u03a9 [sr]")
+    ax.set_title("the same scene, three ways")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.margins(x=0.45)
+    ax.invert_yaxis()
+    fig.suptitle("pitfall: a display-encoded photo gives the wrong solid angle", fontsize=14)
+    summary = (f"truth: ratio {truth['ratio']:.3g}, solid angle {truth['solid_angle_sr']:.4g} sr. "
+               f"RAW: ratio {raw.measurement.ratio:.4f} -> {oms[0]:.4g} sr. "
+               f"JPEG taken as linear: ratio {naive.measurement.ratio:.3f} -> {oms[1]:.4g} sr "
+               f"({oms[1] / truth['solid_angle_sr'] - 1:+.0%}). JPEG through the inverse sRGB "
+               f"curve: ratio {srgb.measurement.ratio:.3f} -> {oms[2]:.4g} sr "
+               f"({oms[2] / truth['solid_angle_sr'] - 1:+.0%}; the camera's tone curve is not sRGB).")
+    return fig, summary
+
+
+def save_figure(fig, path, *, force=False, dpi=110):
+    """Write a figure atomically (png, pdf or svg by extension); refuse to overwrite without force."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in FORMATS:
+        raise EstimatorError(f"{path}: report must end in .png, .pdf or .svg")
+    import matplotlib
+
+    meta = {".png": {"Software": None}, ".pdf": {"CreationDate": None, "Producer": None},
+            ".svg": {"Date": None}}[ext]
+    with matplotlib.rc_context({"svg.hashsalt": "estimator"}):
+        with atomic_path(path, force) as tmp:
+            fig.savefig(tmp, format=ext[1:], dpi=dpi, metadata=meta)
+    _plt().close(fig)
+    return path

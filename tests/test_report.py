@@ -1,0 +1,127 @@
+"""Report figures: contents through the Figure object, valid files, safe writes."""
+
+import io
+import os
+from pathlib import Path
+
+import pytest
+
+from estimator.cli import main
+from estimator.errors import OutputExistsError
+from estimator.pipeline import measure_photo
+from estimator.report import measurement_figure, pitfall_figure, save_figure
+from estimator.sample import sample_path
+
+
+@pytest.fixture(scope="module")
+def hard_result():
+    return measure_photo(sample_path("hard.dng"), regions_file=sample_path("hard.json"))
+
+
+@pytest.fixture(scope="module")
+def auto_result():
+    return measure_photo(sample_path("hard.dng"), auto=True)
+
+
+def _gids(fig):
+    out = []
+    for ax in fig.axes:
+        for artist in ax.get_children():
+            if artist.get_gid():
+                out.append(artist.get_gid())
+    return out
+
+
+def test_measurement_figure_panels(hard_result):
+    fig = measurement_figure(hard_result)
+    assert len(fig.axes) == 4  # image, histograms, ratio, solid angle
+    gids = _gids(fig)
+    assert gids.count("region-lit") == 1 and gids.count("region-shadow") == 1
+    assert "excluded-clipped" in gids  # the clipped pixels are marked
+    text = [t.get_text() for ax in fig.axes for t in ax.texts if t.get_gid() == "summary-text"]
+    assert len(text) == 1 and "flags: clipped" in text[0] and "model: textbook" in text[0]
+    labels = [ax.get_xlabel() for ax in fig.axes]
+    assert "x (column) [px]" in labels and any("[sr]" in x for x in labels)
+    assert any("log10 value" in x for x in labels)
+    assert any("[unitless]" in x for x in labels)
+    ratio_ax = [ax for ax in fig.axes if "ratio (mean method)" in ax.get_title()][0]
+    assert [t.get_text() for t in ratio_ax.get_yticklabels()] == ["R", "G", "B", "G2", "combined"]
+
+
+def test_auto_figure_has_segmentation_map(auto_result):
+    fig = measurement_figure(auto_result)
+    assert len(fig.axes) == 5
+    gids = _gids(fig)
+    assert "segmentation" in gids and "excluded-band" in gids
+
+
+def test_no_flags_text():
+    res = measure_photo(sample_path("textbook.dng"), regions_file=sample_path("textbook.json"))
+    fig = measurement_figure(res)
+    text = [t.get_text() for ax in fig.axes for t in ax.texts if t.get_gid() == "summary-text"]
+    assert "flags: none" in text[0]
+
+
+@pytest.mark.parametrize("ext,magic", [(".png", b"\x89PNG"), (".pdf", b"%PDF"), (".svg", b"<?xml")])
+def test_files_valid_and_deterministic(tmp_path, hard_result, ext, magic):
+    a, b = tmp_path / f"a{ext}", tmp_path / f"b{ext}"
+    save_figure(measurement_figure(hard_result), a)
+    save_figure(measurement_figure(hard_result), b)
+    assert a.read_bytes().startswith(magic)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_overwrite_needs_force(tmp_path, hard_result):
+    p = tmp_path / "r.png"
+    p.write_bytes(b"precious")
+    with pytest.raises(OutputExistsError, match="--force"):
+        save_figure(measurement_figure(hard_result), p)
+    assert p.read_bytes() == b"precious"
+    save_figure(measurement_figure(hard_result), p, force=True)
+    assert p.read_bytes().startswith(b"\x89PNG")
+
+
+def test_failed_write_leaves_no_partial_file(tmp_path, hard_result, monkeypatch):
+    fig = measurement_figure(hard_result)
+
+    def broken(path, **kw):
+        Path(path).write_bytes(b"half a figure")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(fig, "savefig", broken)
+    with pytest.raises(OSError, match="disk full"):
+        save_figure(fig, tmp_path / "r.png")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_extension(tmp_path, hard_result):
+    with pytest.raises(Exception, match=r"\.png, \.pdf or \.svg"):
+        save_figure(measurement_figure(hard_result), tmp_path / "r.gif")
+
+
+def test_pitfall_figure_numbers():
+    fig, summary = pitfall_figure()
+    assert len(fig.axes) == 3
+    bars = [ax for ax in fig.axes if ax.get_title() == "the same scene, three ways"][0]
+    widths = [p.get_width() for p in bars.patches]
+    truth = 4.18879e-5
+    assert widths[0] == pytest.approx(truth, rel=0.01)          # RAW: right
+    assert abs(widths[1] / truth - 1) > 0.3                      # JPEG as linear: badly wrong
+    assert abs(widths[2] / truth - 1) > 0.1                      # sRGB inverse: still wrong
+    assert "JPEG taken as linear" in summary
+
+
+def test_cli_report_and_pitfall(tmp_path):
+    out = io.StringIO()
+    rep = tmp_path / "rep.pdf"
+    assert main(["measure", sample_path("textbook.dng"), "--regions",
+                 sample_path("textbook.json"), "--report", str(rep)], out=out) == 0
+    assert rep.read_bytes().startswith(b"%PDF") and "report:" in out.getvalue()
+    # a second run refuses before measuring, and keeps the file
+    before = rep.read_bytes()
+    assert main(["measure", sample_path("textbook.dng"), "--regions",
+                 sample_path("textbook.json"), "--report", str(rep)], out=io.StringIO()) == 2
+    assert rep.read_bytes() == before
+    pit = tmp_path / "pit.png"
+    assert main(["pitfall", "-o", str(pit)], out=io.StringIO()) == 0
+    assert pit.read_bytes().startswith(b"\x89PNG")
