@@ -80,7 +80,9 @@ def build_parser():
                    help="shadow rectangle (repeatable)")
     m.add_argument("--regions", metavar="FILE", help="JSON regions file or synthetic sidecar")
     m.add_argument("--auto", action="store_true", help="find the regions automatically")
-    m.add_argument("--method", default="mean", choices=("mean", "median", "edge"))
+    m.add_argument("--method", default="mean", choices=("mean", "median", "edge", "fit"),
+                   help="mean (fastest), median (robust), edge (boundary pairs), fit "
+                   "(illumination surface chosen by BIC)")
     m.add_argument("--mode", choices=("mosaic", "rgb", "half"),
                    help="RAW decode mode (default mosaic)")
     m.add_argument("--assume-linear", action="store_true",
@@ -194,6 +196,13 @@ def _print_measurement(res, out):
         chans = ", ".join(f"{c.channel} {c.ratio:.4f}" for c in m.channels)
         print(f"  per channel:     {chans}", file=out)
     _print_estimate(res.estimate, out)
+    il = m.illumination
+    if il is not None:
+        why = ("no gradient needed (BIC)" if il.surface == "constant" else
+               f"{il.surface} gradient preferred by BIC, delta {il.delta_bic:.0f}"
+               + ("; used" if m.method == "fit" else "; --method fit uses it"))
+        print(f"image model:       {il.surface if m.method == 'fit' else 'constant'} ({why})",
+              file=out)
     if m.flags:
         print("flags:", file=out)
         for f in m.flags:

@@ -19,6 +19,11 @@ Methods
     Boundary-paired: each lit tile next to the shadow is paired with its
     nearest shadow tile and the mean of the per-pair log-ratios is used, which
     cancels albedo variation on scales larger than a tile (mixed materials).
+``fit``
+    Least-squares fit of tile log means with a smooth illumination surface
+    (constant, planar or quadratic, chosen by BIC; see
+    :mod:`estimator.illumination`): recovers the ratio under vignetting or a
+    sky gradient, and is the constant model when the scene is flat.
 
 References
 ----------
@@ -41,7 +46,7 @@ from .errors import RegionError
 __all__ = ["METHODS", "Flag", "ChannelRatio", "RatioMeasurement", "TileStats",
            "region_tile_stats", "measure_ratio"]
 
-METHODS = ("mean", "median", "edge")
+METHODS = ("mean", "median", "edge", "fit")
 
 #: Smallest region (pixels) and tile count below which `few_pixels` is raised.
 MIN_PIXELS = 400
@@ -123,6 +128,7 @@ class RatioMeasurement:
     log_ratio_se: float
     texture_lit: float = 0.0
     texture_shadow: float = 0.0
+    illumination: object = None  # IlluminationFit or None
 
     @property
     def flag_names(self):
@@ -141,6 +147,8 @@ class RatioMeasurement:
             "shadow_level": self.shadow_level, "n_tiles": self.n_tiles,
             "log_ratio_se": self.log_ratio_se,
             "texture_lit": self.texture_lit, "texture_shadow": self.texture_shadow,
+            "image_model": self.illumination.surface if self.illumination else None,
+            "image_model_delta_bic": self.illumination.delta_bic if self.illumination else None,
         }
 
 
@@ -508,7 +516,24 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
                               "nothing is left to measure: choose another region or photo")
     C = len(image.channel_names)
     n_pairs = None
-    if method == "mean":
+    from .illumination import fit_illumination
+    illum = fit_illumination(ls, ss, image.shape)
+    if method == "fit":
+        if illum is None:
+            raise RegionError("fit method: too few tiles to fit an illumination surface "
+                              "(need 16 well-filled tiles); use larger regions or --method mean")
+        log_r, var, dof = illum.log_ratio, illum.log_ratio_se ** 2, illum.dof
+        per = []
+        for c in range(C):
+            if ls.counts[c].sum() == 0 or ss.counts[c].sum() == 0:
+                continue
+            fc = fit_illumination(ls, ss, image.shape, surface=illum.surface, channel=c)
+            if fc is None:
+                continue
+            per.append(dict(c=c, log=fc.log_ratio, var=fc.log_ratio_se ** 2, dof=fc.dof,
+                            ml=float(ls.sums[c].sum() / ls.counts[c].sum()),
+                            ms=float(ss.sums[c].sum() / ss.counts[c].sum())))
+    elif method == "mean":
         log_r, var, dof, per = _method_mean(ls, ss)
     elif method == "median":
         log_r, var, dof, per = _method_median(image, lit, shadow, tile, C)
@@ -539,13 +564,45 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     tex_l, tex_s = _texture(ls), _texture(ss)
     flags = _flags(image, ls, ss, lit, shadow, ratio, ci, per, snr, tex_l, tex_s,
                    sky_view_lit / sky_view_shadow, method, n_pairs, excluded_clipped)
+    flags += _illumination_flags(illum, method, log_r, se)
     return RatioMeasurement(
         ratio=ratio, ratio_ci=ci, method=method, confidence=confidence,
         channels=tuple(channels), flags=tuple(flags), n_lit=ls.n_pixels, n_shadow=ss.n_pixels,
         n_lit_saturated=ls.n_saturated, n_shadow_saturated=ss.n_saturated,
         shadow_snr=float(snr), lit_level=lit_level, shadow_level=shadow_level,
         n_tiles=int(min(ls.sums.shape[1], ss.sums.shape[1]) if n_pairs is None else dof + 1),
-        log_ratio_se=se, texture_lit=tex_l, texture_shadow=tex_s)
+        log_ratio_se=se, texture_lit=tex_l, texture_shadow=tex_s, illumination=illum)
+
+
+#: BIC difference above which the data "very strongly" ask for a gradient [Kass & Raftery].
+GRADIENT_DELTA_BIC = 10.0
+#: Smallest log-ratio change (0.5%) that the gradient and penumbra flags report.
+MIN_EFFECT = 0.005
+#: Smallest deviation of the edge tiles (2%) that the penumbra flag reports.
+PENUMBRA_STEP = 0.02
+
+
+def _illumination_flags(fit, method, log_r, se):
+    if fit is None:
+        return []
+    flags = []
+    if method != "fit" and fit.surface != "constant" and fit.delta_bic > GRADIENT_DELTA_BIC:
+        shift = fit.log_ratio - log_r
+        if abs(shift) > max(3 * math.hypot(fit.log_ratio_se, se), MIN_EFFECT):
+            flags.append(Flag("illumination_gradient",
+                              f"the illumination varies smoothly across the regions (a {fit.surface} "
+                              f"surface is preferred by BIC, delta {fit.delta_bic:.0f}); with it the "
+                              f"ratio is {math.exp(fit.log_ratio):.4f}, not {math.exp(log_r):.4f} "
+                              "(vignetting or a sky gradient): use --method fit"))
+    el, es = fit.edge_residual_lit, fit.edge_residual_shadow
+    # 2% at the edge tiles: texture correlated over several tiles makes the
+    # residual's standard error optimistic, so demand a visible step as well
+    if (el < -max(3 * fit.edge_residual_se_lit, PENUMBRA_STEP)
+            or es > max(3 * fit.edge_residual_se_shadow, PENUMBRA_STEP)):
+        flags.append(Flag("penumbra", f"the tiles nearest the shadow edge deviate (lit "
+                          f"{100 * el:+.1f}%, shadow {100 * es:+.1f}% against the rest): the "
+                          "regions reach into the penumbra; keep them further from the edge"))
+    return flags
 
 
 def _texture(st):

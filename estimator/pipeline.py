@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .constants import TEXTBOOK_LUMINANCE_RATIO
 from .decode import load_linear
 from .errors import RegionError
-from .measure import measure_ratio
+from .measure import Flag, measure_ratio
 from .model import choose_scene_model, solve
 from .regions import find_regions, load_regions_file, to_window_mask
 
-__all__ = ["PhotoResult", "measure_photo", "measure_image"]
+__all__ = ["PhotoResult", "measure_photo", "measure_image", "IMPRECISE"]
+
+#: Relative half-width of the solid angle's interval above which `imprecise` is raised.
+IMPRECISE = 0.05
 
 
 @dataclass(frozen=True)
@@ -39,7 +42,8 @@ class PhotoResult:
             **{k: m[k] for k in ("ratio", "ratio_ci", "method", "confidence", "flags",
                                  "flag_messages", "n_lit", "n_shadow", "n_lit_saturated",
                                  "n_shadow_saturated", "shadow_snr", "lit_level",
-                                 "shadow_level", "n_tiles")},
+                                 "shadow_level", "n_tiles", "image_model",
+                                 "image_model_delta_bic")},
             "channels": m["channels"],
             **{k: v for k, v in e.items() if k not in ("ratio", "ratio_ci")},
             "metadata": self.image.metadata.to_dict(),
@@ -60,6 +64,11 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
                          sky_view_shadow=model.sky_view_shadow, excluded_clipped=excluded)
     est = solve(meas.ratio, luminance_ratio, ratio_ci=meas.ratio_ci,
                 luminance_ratio_ci=luminance_ratio_ci, model=model)
+    ci = est.solid_angle_ci_sr
+    if ci is not None and (ci[1] - ci[0]) / 2 > IMPRECISE * est.solid_angle_sr:
+        meas = replace(meas, flags=meas.flags + (Flag(
+            "imprecise", f"the solid angle's interval [{ci[0]:.3g}, {ci[1]:.3g}] sr spans more "
+            f"than +/-{100 * IMPRECISE:.0f}%: do not read the estimate to better than that"),))
     return PhotoResult(image=image, measurement=meas, estimate=est, region_source=region_source,
                        lit=lit, shadow=shadow, auto=auto, truth=truth)
 

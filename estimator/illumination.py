@@ -1,0 +1,191 @@
+"""Image-side scene model: a constant ratio, or one over a smooth illumination surface.
+
+Each region's tiles give a log mean (channels averaged, so a tile is one
+observation). The models are
+
+``constant``   log m_t = a + beta*[t is lit]
+``planar``     ... + b1*u + b2*v
+``quadratic``  ... + b3*u^2 + b4*u*v + b5*v^2
+
+with (u, v) the tile centre in frame units about the frame centre, fitted by
+least squares. The model with the lowest Bayesian information criterion
+``BIC = N*log(RSS/N) + k*log(N)`` is used: a gradient (vignetting, a sky
+gradient, uneven light) is modelled only when the data need it, and
+``exp(beta)`` is the ratio. The standard error of beta is cluster-free OLS
+with the residual variance (tiles are the independent units).
+
+References
+----------
+.. [1] G. Schwarz, "Estimating the dimension of a model," *Ann. Statist.*,
+   vol. 6, no. 2, pp. 461-464, 1978, doi:10.1214/aos/1176344136.
+.. [2] R. E. Kass and A. E. Raftery, "Bayes factors," *J. Amer. Statist.
+   Assoc.*, vol. 90, pp. 773-795, 1995, doi:10.1080/01621459.1995.10476572
+   (a BIC difference above 10 is "very strong" evidence).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SURFACES", "IlluminationFit", "fit_illumination", "tile_log_means"]
+
+SURFACES = ("constant", "planar", "quadratic")
+
+
+@dataclass(frozen=True)
+class IlluminationFit:
+    """Result of :func:`fit_illumination`.
+
+    Attributes
+    ----------
+    surface : str
+        The BIC choice (or the forced surface).
+    log_ratio, log_ratio_se : float
+        beta and its standard error under that surface. [unitless]
+    dof : int
+        Residual degrees of freedom.
+    bic : dict
+        BIC of every surface fitted.
+    delta_bic : float
+        BIC(constant) - BIC(chosen): how strongly the data ask for the gradient.
+    constant_log_ratio : float
+        beta under the constant surface, for comparison.
+    edge_residual_lit, edge_residual_shadow : float
+        Mean residual of the tiles nearest the other region (penumbra check).
+    edge_residual_se_lit, edge_residual_se_shadow : float
+    """
+
+    surface: str
+    log_ratio: float
+    log_ratio_se: float
+    dof: int
+    bic: dict
+    delta_bic: float
+    constant_log_ratio: float
+    constant_log_ratio_se: float
+    edge_residual_lit: float
+    edge_residual_shadow: float
+    edge_residual_se_lit: float
+    edge_residual_se_shadow: float
+
+    def to_dict(self):
+        return {"surface": self.surface, "delta_bic": self.delta_bic,
+                "bic": dict(self.bic), "log_ratio": self.log_ratio,
+                "log_ratio_se": self.log_ratio_se}
+
+
+def tile_log_means(stats, min_fill=0.5, channel=None):
+    """Per-tile log mean with channels averaged (or of one channel); well-filled tiles only.
+
+    Returns
+    -------
+    (y, centers, n) : ndarrays of the kept tiles
+    """
+    chans = [c for c in range(stats.sums.shape[0]) if stats.counts[c].sum() > 0]
+    if channel is not None:
+        chans = [channel]
+    counts = stats.counts[chans]
+    full = counts.sum(axis=0)
+    keep = (full >= min_fill * full.max()) & np.all(counts > 0, axis=0)
+    means = stats.sums[chans][:, keep] / counts[:, keep]
+    keep_pos = np.all(means > 0, axis=0)
+    y = np.log(means[:, keep_pos]).mean(axis=0)
+    idx = np.flatnonzero(keep)[keep_pos]
+    return y, stats.centers[idx], full[idx]
+
+
+def _design(lit_flag, uv, surface):
+    cols = [np.ones_like(lit_flag), lit_flag]
+    u, v = uv[:, 0], uv[:, 1]
+    if surface in ("planar", "quadratic"):
+        cols += [u, v]
+    if surface == "quadratic":
+        cols += [u * u, u * v, v * v]
+    return np.column_stack(cols)
+
+
+def _ols(X, y):
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ beta
+    n, k = X.shape
+    rss = float(resid @ resid)
+    dof = n - k
+    s2 = rss / dof if dof > 0 else float("inf")
+    try:
+        cov = s2 * np.linalg.inv(X.T @ X)
+    except np.linalg.LinAlgError:
+        cov = np.full((k, k), np.inf)
+    bic = n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
+    return beta, cov, resid, rss, dof, bic
+
+
+def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None,
+                     edge_tiles=2.0, channel=None):
+    """Fit the constant and gradient surfaces to tile log means; choose by BIC.
+
+    Parameters
+    ----------
+    lit_stats, shadow_stats : TileStats
+    frame_shape : (int, int)
+        Data-array shape (for normalising coordinates).
+    surface : str, optional
+        Force one surface instead of choosing by BIC.
+    edge_tiles : float
+        Tiles within this many tile widths of the nearest tile of the other
+        region count as "at the edge" for the penumbra check.
+    channel : int, optional
+        Fit one CFA channel instead of the channel average.
+
+    Returns
+    -------
+    IlluminationFit or None
+        None when there are too few tiles to fit the quadratic surface.
+    """
+    from scipy.spatial import cKDTree
+
+    yl, cl, _ = tile_log_means(lit_stats, channel=channel)
+    ys, cs, _ = tile_log_means(shadow_stats, channel=channel)
+    n = yl.size + ys.size
+    if yl.size < 4 or ys.size < 4 or n < 16:
+        return None
+    y = np.concatenate([yl, ys])
+    centers = np.concatenate([cl, cs])
+    h, w = frame_shape
+    uv = np.column_stack([(centers[:, 1] - w / 2) / w, (centers[:, 0] - h / 2) / h])
+    lit_flag = np.concatenate([np.ones(yl.size), np.zeros(ys.size)])
+    fits = {}
+    for s in SURFACES:
+        X = _design(lit_flag, uv, s)
+        if X.shape[0] > X.shape[1] + 2:
+            fits[s] = _ols(X, y)
+    if surface is None:
+        chosen = min(fits, key=lambda s: fits[s][5])
+    else:
+        chosen = surface
+    beta, cov, resid, _, dof, _ = fits[chosen]
+    const = fits["constant"]
+    # penumbra check: residuals of the tiles nearest the other region
+    tile = float(np.min(np.diff(np.unique(cl[:, 1])))) if np.unique(cl[:, 1]).size > 1 else 16.0
+    d_l, _ = cKDTree(cs).query(cl)
+    d_s, _ = cKDTree(cl).query(cs)
+    rl, rs = resid[: yl.size], resid[yl.size:]
+    s_res = math.sqrt(max(float(resid @ resid) / max(dof, 1), 0.0))
+
+    def edge(res, d):
+        near = d <= d.min() + edge_tiles * tile
+        if near.sum() < 3 or near.all():
+            return 0.0, float("inf")
+        return float(res[near].mean()), s_res / math.sqrt(near.sum())
+
+    el, sel = edge(rl, d_l)
+    es, ses = edge(rs, d_s)
+    return IlluminationFit(
+        surface=chosen, log_ratio=float(beta[1]), log_ratio_se=float(math.sqrt(cov[1, 1])),
+        dof=int(dof), bic={s: float(f[5]) for s, f in fits.items()},
+        delta_bic=float(const[5] - fits[chosen][5]), constant_log_ratio=float(const[0][1]),
+        constant_log_ratio_se=float(math.sqrt(const[1][1, 1])),
+        edge_residual_lit=el, edge_residual_shadow=es, edge_residual_se_lit=sel,
+        edge_residual_se_shadow=ses)
