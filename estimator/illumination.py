@@ -175,10 +175,16 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     s_res = math.sqrt(max(float(resid @ resid) / max(dof, 1), 0.0))
 
     def edge(res, d):
-        near = d <= d.min() + edge_tiles * tile
-        if near.sum() < 3 or near.all():
+        # mean residual of the strip of tiles nearest the other region, against the
+        # spread of equally wide strips further in (the null includes texture that
+        # is correlated over several tiles, which a per-tile standard error misses)
+        width = edge_tiles * tile
+        band = np.floor((d - d.min()) / width).astype(int)
+        means = [float(res[band == k].mean()) for k in range(band.max() + 1)
+                 if np.count_nonzero(band == k) >= 3]
+        if len(means) < 4 or np.count_nonzero(band == 0) < 3:
             return 0.0, float("inf")
-        return float(res[near].mean()), s_res / math.sqrt(near.sum())
+        return means[0], float(np.std(means[1:], ddof=1)) or s_res
 
     el, sel = edge(rl, d_l)
     es, ses = edge(rs, d_s)

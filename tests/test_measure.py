@@ -266,3 +266,49 @@ def test_flags_are_printed_and_serialised():
     for key in ("ratio", "ratio_ci", "solid_angle_sr", "solid_angle_ci_sr",
                 "angular_diameter_deg", "method", "model", "flags", "n_lit", "n_shadow"):
         assert key in d
+
+
+# -------------------------------------------------------- illumination model
+WIDE = synth.SceneSpec(width=480, height=320)
+
+
+def test_bic_keeps_constant_model_on_flat_scene():
+    for seed in range(3):
+        m = _measure(synth.render_scene(replace(WIDE, seed=seed)), "fit")
+        assert m.illumination.surface == "constant"
+        assert m.illumination.delta_bic == 0.0
+        assert "illumination_gradient" not in m.flag_names
+
+
+@pytest.mark.parametrize("stress", [dict(vignetting=0.3, shadow_fraction=0.3),
+                                    dict(gradient=0.3)])
+def test_gradient_model_recovers_ratio_where_constant_is_biased(stress):
+    scene = synth.render_scene(replace(WIDE, **stress))
+    const = _measure(scene, "mean")
+    fit = _measure(scene, "fit")
+    assert abs(const.ratio / 5 - 1) > 0.03            # the constant model is biased ...
+    assert fit.ratio == pytest.approx(5.0, rel=0.005)  # ... the gradient model is not
+    assert fit.illumination.surface != "constant" and fit.illumination.delta_bic > 10
+    assert "illumination_gradient" in const.flag_names  # and the biased one says so
+    assert "illumination_gradient" not in fit.flag_names
+
+
+def test_flag_penumbra_when_regions_reach_into_it():
+    spec = replace(WIDE, occluder_height_px=3000.0)  # a 22 px penumbra
+    bad = synth.render_scene(spec, region_margin_px=-10)  # regions 10 px into it
+    assert "penumbra" in _measure(bad).flag_names
+    assert "penumbra" not in _measure(synth.render_scene(spec)).flag_names
+
+
+def test_flag_imprecise():
+    spec = replace(SMALL, solid_angle_sr=3e-7)  # ratio 1.03: (r - 1) magnifies the noise
+    cam = synth.CameraSpec(gain_e_per_dn=0.25, read_noise_dn=8.0, lit_level=0.05)
+    from estimator.pipeline import measure_image
+    scene = synth.render_scene(spec, cam)
+    img = _image(scene.counts, cam)
+    lit, shadow = _masks(scene, img)
+    res = measure_image(img, lit, shadow)
+    assert "imprecise" in res.measurement.flag_names
+    clean = synth.render_scene(WIDE)
+    img = _image(clean.counts)
+    assert "imprecise" not in measure_image(img, *_masks(clean, img)).measurement.flag_names
