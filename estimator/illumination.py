@@ -11,8 +11,8 @@ with (u, v) the tile centre in frame units about the frame centre, fitted by
 least squares. The model with the lowest Bayesian information criterion
 ``BIC = N*log(RSS/N) + k*log(N)`` is used: a gradient (vignetting, a sky
 gradient, uneven light) is modelled only when the data need it, and
-``exp(beta)`` is the ratio. The standard error of beta is cluster-free OLS
-with the residual variance (tiles are the independent units).
+``exp(beta)`` is the ratio. The standard error of beta comes
+from a cluster sandwich over blocks of tiles (see :func:`estimator._stats.blocked_var`).
 
 References
 ----------
@@ -29,6 +29,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ._stats import blocked_var
 
 __all__ = ["SURFACES", "IlluminationFit", "fit_illumination", "tile_log_means"]
 
@@ -107,19 +109,21 @@ def _design(lit_flag, uv, surface):
     return np.column_stack(cols)
 
 
-def _ols(X, y):
+def _ols(X, y, centers, tile):
+    """Least squares; the ratio term's variance is a blocked cluster sandwich."""
     beta, *_ = np.linalg.lstsq(X, y, rcond=None)
     resid = y - X @ beta
     n, k = X.shape
     rss = float(resid @ resid)
-    dof = n - k
-    s2 = rss / dof if dof > 0 else float("inf")
     try:
-        cov = s2 * np.linalg.inv(X.T @ X)
+        xtx_inv = np.linalg.inv(X.T @ X)
     except np.linalg.LinAlgError:
-        cov = np.full((k, k), np.inf)
+        return beta, float("inf"), resid, rss, 0, float("inf")
+    # influence of each tile on beta[1]: row 1 of (X'X)^-1 X' times the residual
+    infl = (X @ xtx_inv[1]) * resid * n / max(n - k, 1)  # small-sample (n/(n-k)) correction
+    var, units = blocked_var(infl, centers, tile)
     bic = n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
-    return beta, cov, resid, rss, dof, bic
+    return beta, var, resid, rss, min(units, n) - k, bic
 
 
 def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None,
@@ -156,19 +160,19 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     h, w = frame_shape
     uv = np.column_stack([(centers[:, 1] - w / 2) / w, (centers[:, 0] - h / 2) / h])
     lit_flag = np.concatenate([np.ones(yl.size), np.zeros(ys.size)])
+    tile = float(np.min(np.diff(np.unique(cl[:, 1])))) if np.unique(cl[:, 1]).size > 1 else 16.0
     fits = {}
     for s in SURFACES:
         X = _design(lit_flag, uv, s)
         if X.shape[0] > X.shape[1] + 2:
-            fits[s] = _ols(X, y)
+            fits[s] = _ols(X, y, centers, tile)
     if surface is None:
         chosen = min(fits, key=lambda s: fits[s][5])
     else:
         chosen = surface
-    beta, cov, resid, _, dof, _ = fits[chosen]
+    beta, var, resid, _, dof, _ = fits[chosen]
     const = fits["constant"]
     # penumbra check: residuals of the tiles nearest the other region
-    tile = float(np.min(np.diff(np.unique(cl[:, 1])))) if np.unique(cl[:, 1]).size > 1 else 16.0
     d_l, _ = cKDTree(cs).query(cl)
     d_s, _ = cKDTree(cl).query(cs)
     rl, rs = resid[: yl.size], resid[yl.size:]
@@ -189,9 +193,9 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     el, sel = edge(rl, d_l)
     es, ses = edge(rs, d_s)
     return IlluminationFit(
-        surface=chosen, log_ratio=float(beta[1]), log_ratio_se=float(math.sqrt(cov[1, 1])),
+        surface=chosen, log_ratio=float(beta[1]), log_ratio_se=float(math.sqrt(var)),
         dof=int(dof), bic={s: float(f[5]) for s, f in fits.items()},
         delta_bic=float(const[5] - fits[chosen][5]), constant_log_ratio=float(const[0][1]),
-        constant_log_ratio_se=float(math.sqrt(const[1][1, 1])),
+        constant_log_ratio_se=float(math.sqrt(const[1])),
         edge_residual_lit=el, edge_residual_shadow=es, edge_residual_se_lit=sel,
         edge_residual_se_shadow=ses)

@@ -292,17 +292,7 @@ def _region_values(image, wm):
 
 
 # ================================================================= helpers
-def _t_quantile(confidence, dof):
-    from scipy import stats
-    return float(stats.t.ppf(0.5 + confidence / 2.0, max(dof, 1)))
-
-
-def _cluster_var(infl):
-    """Cluster-robust variance from per-tile influence values: G/(G-1) * sum(z^2)."""
-    g = infl.size
-    if g < 2:
-        return float("inf")
-    return float(g / (g - 1) * np.sum(infl**2))
+from ._stats import blocked_var as _blocked_var, t_quantile as _t_quantile  # noqa: E402
 
 
 def _mean_log_and_influence(sums, counts):
@@ -325,7 +315,14 @@ def _combine(logs, variances):
 
 
 # ================================================================= methods
-def _method_mean(lit, shadow):
+def _pair_var(il, cl, is_, cs, tile):
+    """Blocked variance of lit minus shadow influences, and the degrees of freedom."""
+    vl, gl = _blocked_var(il, cl, tile)
+    vs, gs = _blocked_var(is_, cs, tile)
+    return vl + vs, min(gl, gs) - 1
+
+
+def _method_mean(lit, shadow, tile):
     C = lit.sums.shape[0]
     per = []
     for c in range(C):
@@ -333,15 +330,13 @@ def _method_mean(lit, shadow):
             continue
         ll, il, ml = _mean_log_and_influence(lit.sums[c], lit.counts[c])
         ls, is_, ms = _mean_log_and_influence(shadow.sums[c], shadow.counts[c])
-        var = _cluster_var(il) + _cluster_var(is_)
-        per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms,
-                        dof=min(il.size, is_.size) - 1))
+        var, dof = _pair_var(il, lit.centers, is_, shadow.centers, tile)
+        per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms, dof=dof))
     w = _combine([p["log"] for p in per], [p["var"] for p in per])
     log_r = float(sum(wi * p["log"] for wi, p in zip(w, per)))
     zl = sum(wi * p["il"] for wi, p in zip(w, per))
     zs = sum(wi * p["is_"] for wi, p in zip(w, per))
-    var = _cluster_var(zl) + _cluster_var(zs)
-    dof = min(lit.sums.shape[1], shadow.sums.shape[1]) - 1
+    var, dof = _pair_var(zl, lit.centers, zs, shadow.centers, tile)
     return log_r, var, dof, per
 
 
@@ -383,8 +378,13 @@ def _method_median(image, lit_wm, shadow_wm, tile, C):
         v, ch, ys, xs = _region_values(image, wm)
         ntx = -(-(wm.x1 - wm.x0) // tile)
         nty = -(-(wm.y1 - wm.y0) // tile)
-        parts.append((v, ch, (ys // tile) * ntx + xs // tile, nty * ntx))
-    (vl, cl, tl, gl), (vs, cs, ts, gs) = parts
+        ids = np.arange(nty * ntx)
+        centers = np.stack([wm.y0 + (ids // ntx + 0.5) * tile,
+                            wm.x0 + (ids % ntx + 0.5) * tile], axis=1)
+        parts.append((v, ch, (ys // tile) * ntx + xs // tile, nty * ntx, centers))
+    (vl, cl, tl, gl, ctl), (vs, cs, ts, gs, cts) = parts
+    used_l, used_s = np.bincount(tl, minlength=gl) > 0, np.bincount(ts, minlength=gs) > 0
+    ctl, cts = ctl[used_l], cts[used_s]
     for c in range(C):
         a, b = cl == c, cs == c
         if not a.any() or not b.any():
@@ -394,15 +394,14 @@ def _method_median(image, lit_wm, shadow_wm, tile, C):
             step = float(image._range_tile[image.cfa_pattern == c][0])  # one DN
         ll, il, ml = _median_log_and_influence(vl[a], tl[a], gl, step)
         ls, is_, ms = _median_log_and_influence(vs[b], ts[b], gs, step)
-        il, is_ = il[np.bincount(tl, minlength=gl) > 0], is_[np.bincount(ts, minlength=gs) > 0]
-        per.append(dict(c=c, log=ll - ls, var=_cluster_var(il) + _cluster_var(is_), il=il,
-                        is_=is_, ml=ml, ms=ms, dof=min(il.size, is_.size) - 1))
+        il, is_ = il[used_l], is_[used_s]
+        var, dof = _pair_var(il, ctl, is_, cts, tile)
+        per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms, dof=dof))
     # equal weights: the median's variance estimates are too rough to weight by
     w = np.full(len(per), 1.0 / max(len(per), 1))
     log_r = float(sum(wi * p["log"] for wi, p in zip(w, per)))
-    var = (_cluster_var(sum(wi * p["il"] for wi, p in zip(w, per)))
-           + _cluster_var(sum(wi * p["is_"] for wi, p in zip(w, per))))
-    dof = min(per[0]["il"].size, per[0]["is_"].size) - 1 if per else 0
+    var, dof = _pair_var(sum(wi * p["il"] for wi, p in zip(w, per)), ctl,
+                         sum(wi * p["is_"] for wi, p in zip(w, per)), cts, tile)
     return log_r, var, dof, per
 
 
@@ -446,24 +445,29 @@ def _method_edge(lit, shadow, tile):
     # the effective number of independent pairs is that of distinct shadow tiles
     n_eff = max(len(np.unique(si)), 2)
 
+    uniq, inv = np.unique(si, return_inverse=True)
+    unit_centers = shadow.centers[uniq]
+
     def unit_means(x):
         # average pairs that share a shadow tile, so each unit is independent
-        u, inv = np.unique(si, return_inverse=True)
         return np.bincount(inv, weights=x) / np.bincount(inv)
 
+    def mean_and_var(u):
+        # blocked variance of the mean of the units (edge texture is correlated too)
+        var, units = _blocked_var((u - u.mean()) / u.size, unit_centers, tile)
+        return float(u.mean()), var, units - 1
+
     for k, c in enumerate(chans):
-        u = unit_means(pair_logs[k])
-        per.append(dict(c=c, log=float(u.mean()), var=float(u.var(ddof=1) / u.size),
+        m, v, d = mean_and_var(unit_means(pair_logs[k]))
+        per.append(dict(c=c, log=m, var=v,
                         ml=float(lit.sums[c, li].sum() / lit.counts[c, li].sum()),
                         ms=float(shadow.sums[c, si].sum() / shadow.counts[c, si].sum()),
-                        dof=u.size - 1))
+                        dof=d))
     # equal channel weights: weights estimated from ~10 units would add variance the
     # interval cannot see (measured: coverage 88% instead of 95% with estimated weights)
     w = np.full(len(per), 1.0 / len(per))
-    comb = unit_means(np.sum(w[:, None] * pair_logs, axis=0))
-    log_r = float(comb.mean())
-    var = float(comb.var(ddof=1) / comb.size)
-    return log_r, var, n_eff - 1, per, len(li)
+    log_r, var, dof = mean_and_var(unit_means(np.sum(w[:, None] * pair_logs, axis=0)))
+    return log_r, var, dof, per, len(li)
 
 
 # ================================================================= public
@@ -534,7 +538,7 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
                             ml=float(ls.sums[c].sum() / ls.counts[c].sum()),
                             ms=float(ss.sums[c].sum() / ss.counts[c].sum())))
     elif method == "mean":
-        log_r, var, dof, per = _method_mean(ls, ss)
+        log_r, var, dof, per = _method_mean(ls, ss, tile)
     elif method == "median":
         log_r, var, dof, per = _method_median(image, lit, shadow, tile, C)
     else:
