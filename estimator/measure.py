@@ -592,7 +592,9 @@ def _illumination_flags(fit, method, log_r, se):
     flags = []
     if method != "fit" and fit.surface != "constant" and fit.delta_bic > GRADIENT_DELTA_BIC:
         shift = fit.log_ratio - log_r
-        if abs(shift) > max(3 * math.hypot(fit.log_ratio_se, se), MIN_EFFECT):
+        # against the fit's own error: the constant model's interval is widened by the
+        # very gradient it ignores (the blocking reads it as correlated texture)
+        if abs(shift) > max(3 * fit.log_ratio_se, MIN_EFFECT):
             flags.append(Flag("illumination_gradient",
                               f"the illumination varies smoothly across the regions (a {fit.surface} "
                               f"surface is preferred by BIC, delta {fit.delta_bic:.0f}); with it the "
