@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["t_quantile", "cluster_var", "blocked_var", "MIN_BLOCKS"]
+__all__ = ["t_quantile", "cluster_var", "blocked_var", "BlockIndex", "MIN_BLOCKS"]
 
 
 def t_quantile(confidence, dof):
@@ -24,7 +24,29 @@ def cluster_var(infl):
 MIN_BLOCKS = 10
 
 
-def blocked_var(infl, centers, tile):
+class BlockIndex:
+    """Block keys of tile centres at blocking levels 2, 4, 8 ... (computed once per region)."""
+
+    def __init__(self, centers, tile):
+        iy = np.floor(centers[:, 0] / tile).astype(np.int64)
+        ix = np.floor(centers[:, 1] / tile).astype(np.int64)
+        if iy.size:
+            iy -= iy.min()
+            ix -= ix.min()
+        self.levels = []  # (key, occupied, number of blocks)
+        b = 2
+        while iy.size:
+            ky, kx = iy // b, ix // b
+            key = ky * (int(kx.max()) + 1) + kx
+            occupied = np.bincount(key) > 0
+            g = int(np.count_nonzero(occupied))
+            if g < MIN_BLOCKS:
+                break
+            self.levels.append((key, occupied, g))
+            b *= 2
+
+
+def blocked_var(infl, centers, tile, index=None):
     """Cluster-robust variance that respects spatial correlation, by blocking.
 
     Tiles are merged into blocks of 1, 2, 4, 8 ... tiles a side and the
@@ -34,22 +56,26 @@ def blocked_var(infl, centers, tile):
     blocking method of Flyvbjerg and Petersen, J. Chem. Phys. 91, 461 (1989),
     doi:10.1063/1.457480, in two dimensions).
 
+    Parameters
+    ----------
+    infl : (G,) ndarray
+        Each tile's influence on the estimate.
+    centers : (G, 2) ndarray
+        Tile centres (y, x). [px]
+    tile : float
+        Tile pitch. [px]
+    index : BlockIndex, optional
+        Precomputed block keys for these centres (reused across calls).
+
     Returns
     -------
     (float, int)
         Variance, and the number of blocks at the level used (its units).
     """
     best, units = cluster_var(infl), infl.size
-    b = 2
-    while True:
-        key_y = np.floor(centers[:, 0] / (b * tile)).astype(np.int64)
-        key_x = np.floor(centers[:, 1] / (b * tile)).astype(np.int64)
-        _, inv = np.unique(key_y * 1_000_003 + key_x, return_inverse=True)
-        g = int(inv.max()) + 1 if inv.size else 0
-        if g < MIN_BLOCKS:
-            break
-        v = cluster_var(np.bincount(inv, weights=infl))
+    index = index if index is not None else BlockIndex(centers, tile)
+    for key, occupied, g in index.levels:
+        v = cluster_var(np.bincount(key, weights=infl)[occupied])
         if v > best:
             best, units = v, g
-        b *= 2
     return best, units

@@ -99,6 +99,30 @@ def tile_log_means(stats, min_fill=0.5, channel=None):
     return y, stats.centers[idx], full[idx]
 
 
+#: Above this many tiles per region the fit merges tiles 2x2 (the surface is smooth).
+MAX_FIT_TILES = 3000
+
+
+def coarsen(stats, tile):
+    """Merge tiles 2x2 until a region has at most MAX_FIT_TILES; returns (stats, tile)."""
+    from dataclasses import replace as _replace
+
+    while stats.sums.shape[1] > MAX_FIT_TILES:
+        iy = np.floor(stats.centers[:, 0] / (2 * tile)).astype(np.int64)
+        ix = np.floor(stats.centers[:, 1] / (2 * tile)).astype(np.int64)
+        key = (iy - iy.min()) * (int(ix.max() - ix.min()) + 1) + (ix - ix.min())
+        uniq, inv = np.unique(key, return_inverse=True)
+        C = stats.sums.shape[0]
+        sums = np.stack([np.bincount(inv, weights=stats.sums[c]) for c in range(C)])
+        counts = np.stack([np.bincount(inv, weights=stats.counts[c]) for c in range(C)])
+        w = stats.counts.sum(axis=0)
+        cy = np.bincount(inv, weights=stats.centers[:, 0] * w) / np.bincount(inv, weights=w)
+        cx = np.bincount(inv, weights=stats.centers[:, 1] * w) / np.bincount(inv, weights=w)
+        stats = _replace(stats, sums=sums, counts=counts, centers=np.stack([cy, cx], axis=1))
+        tile *= 2
+    return stats, tile
+
+
 def _design(lit_flag, uv, surface):
     cols = [np.ones_like(lit_flag), lit_flag]
     u, v = uv[:, 0], uv[:, 1]
@@ -126,6 +150,12 @@ def _ols(X, y, centers, tile):
     return beta, var, resid, rss, min(units, n) - k, bic
 
 
+def _pitch(stats):
+    """Tile pitch from the tile centres. [px]"""
+    xs = np.unique(stats.centers[:, 1])
+    return float(np.min(np.diff(xs))) if xs.size > 1 else 16.0
+
+
 def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None,
                      edge_tiles=2.0, channel=None):
     """Fit the constant and gradient surfaces to tile log means; choose by BIC.
@@ -150,6 +180,8 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     """
     from scipy.spatial import cKDTree
 
+    lit_stats, _ = coarsen(lit_stats, _pitch(lit_stats))
+    shadow_stats, _ = coarsen(shadow_stats, _pitch(shadow_stats))
     yl, cl, _ = tile_log_means(lit_stats, channel=channel)
     ys, cs, _ = tile_log_means(shadow_stats, channel=channel)
     n = yl.size + ys.size
@@ -160,7 +192,7 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     h, w = frame_shape
     uv = np.column_stack([(centers[:, 1] - w / 2) / w, (centers[:, 0] - h / 2) / h])
     lit_flag = np.concatenate([np.ones(yl.size), np.zeros(ys.size)])
-    tile = float(np.min(np.diff(np.unique(cl[:, 1])))) if np.unique(cl[:, 1]).size > 1 else 16.0
+    tile = max(_pitch(lit_stats), _pitch(shadow_stats))
     fits = {}
     for s in SURFACES:
         X = _design(lit_flag, uv, s)

@@ -192,19 +192,32 @@ def _fast_rect_sums(image, wm, tile):
     saturated = bool(win.max() >= sat_tile.min())
 
     def cell_sums(arr, dtype):
-        # rows: (nty, 2, w) sums per row-parity; pad to whole tiles with zeros
-        padh, padw = nty * tile - h, ntx * tile - w
-        if padh or padw:
-            arr = np.pad(arr, ((0, padh), (0, padw)))
-        a = arr.reshape(nty, half, 2, ntx * tile).sum(axis=1, dtype=dtype)
-        return a.reshape(nty, 2, ntx, half, 2).sum(axis=3, dtype=dtype)  # (nty, 2, ntx, 2)
+        """(nty, 2, ntx, 2) sums per tile and CFA cell, without copying the window."""
+        hc = (h // tile) * tile
+        parts = []
+        if hc:
+            a = arr[:hc].reshape(hc // tile, half, 2, w)
+            acc = a[:, 0].astype(dtype)
+            for i in range(1, half):  # row adds: contiguous, vectorised, no temporaries
+                acc += a[:, i]
+            parts.append(acc)
+        if h > hc:  # the last, partial row of tiles: pad only that strip
+            rem = np.zeros((tile, w), arr.dtype)
+            rem[: h - hc] = arr[hc:]
+            parts.append(rem.reshape(1, half, 2, w).sum(axis=1, dtype=dtype))
+        rows = parts[0] if len(parts) == 1 else np.concatenate(parts)  # (nty, 2, w), small
+        if ntx * tile > w:
+            rows = np.pad(rows, ((0, 0), (0, 0), (0, ntx * tile - w)))
+        return rows.reshape(nty, 2, ntx, half, 2).sum(axis=3, dtype=dtype)
+
+    def parity_counts(length, n_tiles):
+        # pixels of each parity (0, 1) in each tile along one axis
+        idx = np.arange(length)
+        return np.stack([np.bincount(idx[p::2] // tile, minlength=n_tiles) for p in (0, 1)], 1)
 
     sums = cell_sums(win, np.uint32 if tile <= 32 else np.uint64).astype(np.float64)
-    ones = np.ones((h, w), np.uint8) if (h % tile or w % tile) else None
-    if ones is not None:
-        n = cell_sums(ones, np.uint32).astype(np.float64)
-    else:
-        n = np.full(sums.shape, float(half * half))
+    ry, rx = parity_counts(h, nty), parity_counts(w, ntx)
+    n = (ry[:, :, None, None] * rx[None, None, :, :]).astype(np.float64)
     n_sat = 0
     sat_tile_w = image._tile(sat_tile, win.shape, y0, x0) if saturated else None
     if saturated:
@@ -255,8 +268,11 @@ def _noise_sigma(image, wm, size=192):
 
     Reads a central sub-window of at most size x size pixels.
     """
-    ys, xs = np.nonzero(wm.mask)
-    cy, cx = int(np.median(ys)), int(np.median(xs))
+    if wm.is_solid:
+        cy, cx = wm.mask.shape[0] // 2, wm.mask.shape[1] // 2
+    else:  # the median row and column of the region (cheap on large masks)
+        rows, cols = np.flatnonzero(wm.mask.any(axis=1)), np.flatnonzero(wm.mask.any(axis=0))
+        cy, cx = int(np.median(rows)), int(np.median(cols))
     y0, x0 = max(0, cy - size // 2), max(0, cx - size // 2)
     y1, x1 = min(wm.mask.shape[0], y0 + size), min(wm.mask.shape[1], x0 + size)
     vals, sat, _ = image.window(wm.y0 + y0, wm.y0 + y1, wm.x0 + x0, wm.x0 + x1)
@@ -273,7 +289,7 @@ def _noise_sigma(image, wm, size=192):
 def region_tile_stats(image, wm, tile=16):
     """Tile statistics of one region of a LinearImage (see :class:`TileStats`)."""
     fast = (image.is_mosaic and image._counts is not None and image.cfa_pattern.shape == (2, 2)
-            and bool(wm.mask.all()) and tile % 2 == 0 and "data" not in image.__dict__)
+            and wm.is_solid and tile % 2 == 0 and "data" not in image.__dict__)
     sums, cnt, centers, n_sat = (_fast_rect_sums if fast else _generic_sums)(image, wm, tile)
     keep = cnt.sum(axis=0) > 0
     return TileStats(sums=sums[:, keep], counts=cnt[:, keep], centers=centers[keep],
@@ -292,7 +308,9 @@ def _region_values(image, wm):
 
 
 # ================================================================= helpers
-from ._stats import blocked_var as _blocked_var, t_quantile as _t_quantile  # noqa: E402
+from ._stats import BlockIndex  # noqa: E402
+from ._stats import blocked_var as _blocked_var  # noqa: E402
+from ._stats import t_quantile as _t_quantile  # noqa: E402
 
 
 def _mean_log_and_influence(sums, counts):
@@ -315,28 +333,30 @@ def _combine(logs, variances):
 
 
 # ================================================================= methods
-def _pair_var(il, cl, is_, cs, tile):
+def _pair_var(il, cl, is_, cs, tile, index=None):
     """Blocked variance of lit minus shadow influences, and the degrees of freedom."""
-    vl, gl = _blocked_var(il, cl, tile)
-    vs, gs = _blocked_var(is_, cs, tile)
+    il_idx, is_idx = index if index is not None else (None, None)
+    vl, gl = _blocked_var(il, cl, tile, il_idx)
+    vs, gs = _blocked_var(is_, cs, tile, is_idx)
     return vl + vs, min(gl, gs) - 1
 
 
 def _method_mean(lit, shadow, tile):
     C = lit.sums.shape[0]
     per = []
+    index = (BlockIndex(lit.centers, tile), BlockIndex(shadow.centers, tile))
     for c in range(C):
         if lit.counts[c].sum() == 0 or shadow.counts[c].sum() == 0:
             continue
         ll, il, ml = _mean_log_and_influence(lit.sums[c], lit.counts[c])
         ls, is_, ms = _mean_log_and_influence(shadow.sums[c], shadow.counts[c])
-        var, dof = _pair_var(il, lit.centers, is_, shadow.centers, tile)
+        var, dof = _pair_var(il, lit.centers, is_, shadow.centers, tile, index)
         per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms, dof=dof))
     w = _combine([p["log"] for p in per], [p["var"] for p in per])
     log_r = float(sum(wi * p["log"] for wi, p in zip(w, per)))
     zl = sum(wi * p["il"] for wi, p in zip(w, per))
     zs = sum(wi * p["is_"] for wi, p in zip(w, per))
-    var, dof = _pair_var(zl, lit.centers, zs, shadow.centers, tile)
+    var, dof = _pair_var(zl, lit.centers, zs, shadow.centers, tile, index)
     return log_r, var, dof, per
 
 
@@ -385,6 +405,7 @@ def _method_median(image, lit_wm, shadow_wm, tile, C):
     (vl, cl, tl, gl, ctl), (vs, cs, ts, gs, cts) = parts
     used_l, used_s = np.bincount(tl, minlength=gl) > 0, np.bincount(ts, minlength=gs) > 0
     ctl, cts = ctl[used_l], cts[used_s]
+    index = (BlockIndex(ctl, tile), BlockIndex(cts, tile))
     for c in range(C):
         a, b = cl == c, cs == c
         if not a.any() or not b.any():
@@ -395,13 +416,13 @@ def _method_median(image, lit_wm, shadow_wm, tile, C):
         ll, il, ml = _median_log_and_influence(vl[a], tl[a], gl, step)
         ls, is_, ms = _median_log_and_influence(vs[b], ts[b], gs, step)
         il, is_ = il[used_l], is_[used_s]
-        var, dof = _pair_var(il, ctl, is_, cts, tile)
+        var, dof = _pair_var(il, ctl, is_, cts, tile, index)
         per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms, dof=dof))
     # equal weights: the median's variance estimates are too rough to weight by
     w = np.full(len(per), 1.0 / max(len(per), 1))
     log_r = float(sum(wi * p["log"] for wi, p in zip(w, per)))
     var, dof = _pair_var(sum(wi * p["il"] for wi, p in zip(w, per)), ctl,
-                         sum(wi * p["is_"] for wi, p in zip(w, per)), cts, tile)
+                         sum(wi * p["is_"] for wi, p in zip(w, per)), cts, tile, index)
     return log_r, var, dof, per
 
 
@@ -452,9 +473,11 @@ def _method_edge(lit, shadow, tile):
         # average pairs that share a shadow tile, so each unit is independent
         return np.bincount(inv, weights=x) / np.bincount(inv)
 
+    unit_index = BlockIndex(unit_centers, tile)
+
     def mean_and_var(u):
         # blocked variance of the mean of the units (edge texture is correlated too)
-        var, units = _blocked_var((u - u.mean()) / u.size, unit_centers, tile)
+        var, units = _blocked_var((u - u.mean()) / u.size, unit_centers, tile, unit_index)
         return float(u.mean()), var, units - 1
 
     for k, c in enumerate(chans):
@@ -512,8 +535,12 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         # half-size tiles: twice the pairs along the edge, each closer to it
         period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
         tile = max(2 * period, tile // 2)
-    ls = region_tile_stats(image, lit, tile)
-    ss = region_tile_stats(image, shadow, tile)
+    # the two regions in two threads: the numpy reductions release the GIL
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        lf = pool.submit(region_tile_stats, image, lit, tile)
+        ss = region_tile_stats(image, shadow, tile)
+        ls = lf.result()
     for name, st, wm in (("lit", ls, lit), ("shadow", ss, shadow)):
         if st.n_pixels == 0:
             raise RegionError(f"every pixel of the {name} region is saturated (clipped); "
@@ -565,7 +592,7 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     lit_level = float(ls.sums.sum() / ls.counts.sum())
     shadow_level = float(ss.sums.sum() / ss.counts.sum())
     snr = shadow_level / ss.noise_sigma if ss.noise_sigma > 0 else float("inf")
-    tex_l, tex_s = _texture(ls), _texture(ss)
+    tex_l, tex_s = _texture(ls, tile), _texture(ss, tile)
     flags = _flags(image, ls, ss, lit, shadow, ratio, ci, per, snr, tex_l, tex_s,
                    sky_view_lit / sky_view_shadow, method, n_pairs, excluded_clipped)
     flags += _illumination_flags(illum, method, log_r, se)
@@ -611,8 +638,10 @@ def _illumination_flags(fit, method, log_r, se):
     return flags
 
 
-def _texture(st):
+def _texture(st, tile):
     """Albedo spread between tiles: robust sd of log tile means less the noise share. [unitless]"""
+    from .illumination import coarsen
+    st, _ = coarsen(st, tile)  # a few thousand tiles tell the spread as well as 40,000
     n = st.counts.sum(axis=0)
     full = n >= 0.5 * n.max()
     if full.sum() < 4:

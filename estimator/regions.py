@@ -87,9 +87,16 @@ class WindowMask:
     x0: int
     x1: int
     mask: np.ndarray = field(repr=False)
+    solid: bool = False  # every pixel of the window is in the region (a rectangle)
+
+    @property
+    def is_solid(self):
+        return self.solid or bool(self.mask.all())
 
     @property
     def count(self):
+        if self.solid:
+            return (self.y1 - self.y0) * (self.x1 - self.x0)
         return int(np.count_nonzero(self.mask))
 
     def full(self, shape):
@@ -242,6 +249,9 @@ def to_window_mask(regions, frame_shape, scale=1, name="region"):
     x1, y1 = x1 + (-x1) % scale, y1 + (-y1) % scale
     x1, y1 = min(x1, frame_shape[1]), min(y1, frame_shape[0])
     shape = (y1 - y0, x1 - x0)
+    if len(regions) == 1 and isinstance(regions[0], Rect) and scale == 1:
+        # a single rectangle: no mask to build or scan (a read-only broadcast view)
+        return WindowMask(y0, y1, x0, x1, np.broadcast_to(np.True_, shape), solid=True)
     mask = np.zeros(shape, bool)
     for r in regions:
         mask |= _rasterize_one(r, y0, x0, shape)

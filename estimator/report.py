@@ -62,7 +62,7 @@ def _outline(ax, wm, scale, color, gid, label):
     """Draw a region's outline in frame coordinates; tag it with `gid`."""
     import matplotlib.patches as mpatches
 
-    if wm.mask.all():
+    if wm.is_solid:
         r = mpatches.Rectangle((wm.x0 * scale, wm.y0 * scale), (wm.x1 - wm.x0) * scale,
                                (wm.y1 - wm.y0) * scale, fill=False, lw=1.8, ec=color, label=label)
         r.set_gid(gid)
