@@ -115,9 +115,10 @@ def coarsen(stats, tile):
         C = stats.sums.shape[0]
         sums = np.stack([np.bincount(inv, weights=stats.sums[c]) for c in range(C)])
         counts = np.stack([np.bincount(inv, weights=stats.counts[c]) for c in range(C)])
-        w = stats.counts.sum(axis=0)
-        cy = np.bincount(inv, weights=stats.centers[:, 0] * w) / np.bincount(inv, weights=w)
-        cx = np.bincount(inv, weights=stats.centers[:, 1] * w) / np.bincount(inv, weights=w)
+        # centres of the merged grid cells: the tiles stay on a regular grid of pitch 2*tile
+        width = int(ix.max() - ix.min()) + 1
+        cy = (uniq // width + iy.min() + 0.5) * 2 * tile
+        cx = (uniq % width + ix.min() + 0.5) * 2 * tile
         stats = _replace(stats, sums=sums, counts=counts, centers=np.stack([cy, cx], axis=1))
         tile *= 2
     return stats, tile
@@ -180,8 +181,8 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     """
     from scipy.spatial import cKDTree
 
-    lit_stats, _ = coarsen(lit_stats, _pitch(lit_stats))
-    shadow_stats, _ = coarsen(shadow_stats, _pitch(shadow_stats))
+    lit_stats, tile_l = coarsen(lit_stats, _pitch(lit_stats))
+    shadow_stats, tile_s = coarsen(shadow_stats, _pitch(shadow_stats))
     yl, cl, _ = tile_log_means(lit_stats, channel=channel)
     ys, cs, _ = tile_log_means(shadow_stats, channel=channel)
     n = yl.size + ys.size
@@ -192,7 +193,7 @@ def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None
     h, w = frame_shape
     uv = np.column_stack([(centers[:, 1] - w / 2) / w, (centers[:, 0] - h / 2) / h])
     lit_flag = np.concatenate([np.ones(yl.size), np.zeros(ys.size)])
-    tile = max(_pitch(lit_stats), _pitch(shadow_stats))
+    tile = max(tile_l, tile_s)
     fits = {}
     for s in SURFACES:
         X = _design(lit_flag, uv, s)

@@ -180,7 +180,7 @@ class TileStats:
         return int(self.counts.sum())
 
 
-def _fast_rect_sums(image, wm, tile):
+def _fast_rect_sums(image, wm, tile, per_tile_saturation=False):
     """Tile sums straight from raw Bayer counts for a full rectangle (no float frame copy)."""
     counts = image._counts
     y0, y1, x0, x1 = wm.y0, wm.y1, wm.x0, wm.x1
@@ -219,12 +219,15 @@ def _fast_rect_sums(image, wm, tile):
     ry, rx = parity_counts(h, nty), parity_counts(w, ntx)
     n = (ry[:, :, None, None] * rx[None, None, :, :]).astype(np.float64)
     n_sat = 0
+    sat_by_tile = np.zeros(nty * ntx, np.int64)
     sat_tile_w = image._tile(sat_tile, win.shape, y0, x0) if saturated else None
     if saturated:
         satm = win >= sat_tile_w
         n_sat = int(np.count_nonzero(satm))
         sums -= cell_sums(np.where(satm, win, 0), np.uint64).astype(np.float64)
-        n -= cell_sums(satm.astype(np.uint8), np.uint32).astype(np.float64)
+        sat_cells = cell_sums(satm.astype(np.uint8), np.uint32).astype(np.float64)
+        n -= sat_cells
+        sat_by_tile = sat_cells.sum(axis=(1, 3)).ravel().astype(np.int64)
     # normalise per cell: (sum - black*n) / (white - black)
     C = len(image.channel_names)
     out_s = np.zeros((C, nty * ntx))
@@ -239,10 +242,10 @@ def _fast_rect_sums(image, wm, tile):
             out_n[c] += k
     ty, tx = np.mgrid[0:nty, 0:ntx]
     centers = np.stack([y0 + (ty.ravel() + 0.5) * tile, x0 + (tx.ravel() + 0.5) * tile], axis=1)
-    return out_s, out_n, centers, n_sat
+    return out_s, out_n, centers, (sat_by_tile if per_tile_saturation else n_sat)
 
 
-def _generic_sums(image, wm, tile):
+def _generic_sums(image, wm, tile, per_tile_saturation=False):
     vals, sat, chans = image.window(wm.y0, wm.y1, wm.x0, wm.x1)
     use = wm.mask & ~sat
     n_sat = int(np.count_nonzero(wm.mask & sat))
@@ -260,6 +263,9 @@ def _generic_sums(image, wm, tile):
     ty, tx = np.mgrid[0:nty, 0:ntx]
     centers = np.stack([wm.y0 + (ty.ravel() + 0.5) * tile, wm.x0 + (tx.ravel() + 0.5) * tile],
                        axis=1)
+    if per_tile_saturation:
+        sy, sx = np.nonzero(wm.mask & sat)
+        return sums, cnt, centers, np.bincount((sy // tile) * ntx + sx // tile, minlength=G)
     return sums, cnt, centers, n_sat
 
 
@@ -284,6 +290,15 @@ def _noise_sigma(image, wm, size=192):
         return float("nan")
     mad = np.median(np.abs(d - np.median(d)))
     return float(1.4826 * mad / math.sqrt(2.0))
+
+
+def region_tile_stats_raw(image, wm, tile):
+    """Per-channel (sums, counts) by tile, and saturated counts by tile, of a solid window."""
+    fast = (image.is_mosaic and image._counts is not None and image.cfa_pattern.shape == (2, 2)
+            and wm.is_solid and tile % 2 == 0)
+    sums, cnt, _, n_sat_tiles = (_fast_rect_sums if fast else _generic_sums)(
+        image, wm, tile, per_tile_saturation=True)
+    return sums, cnt, n_sat_tiles
 
 
 def region_tile_stats(image, wm, tile=16):
@@ -447,7 +462,8 @@ def _method_edge(lit, shadow, tile):
                           "shadow edge; draw the regions on both sides of one edge or use "
                           "--method mean")
     li, si = lit_idx[pick], sh_idx[near[pick]]
-    if dist.min() > 8 * tile:
+    span = float(np.ptp(np.concatenate([lit.centers, shadow.centers]), axis=0).max()) + tile
+    if dist.min() > max(8 * tile, 0.1 * span):  # far apart: they do not face one edge
         raise RegionError(f"edge method: the lit and shadow regions are {dist.min():.0f} px "
                           "apart; they must face each other across the shadow edge "
                           "(or use --method mean)")
@@ -495,7 +511,7 @@ def _method_edge(lit, shadow, tile):
 
 # ================================================================= public
 def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95,
-                  sky_view_lit=1.0, sky_view_shadow=1.0, excluded_clipped=0):
+                  sky_view_lit=1.0, sky_view_shadow=1.0, excluded_clipped=0, stats=None):
     """Measure the lit/shadow ratio of two regions of a linear image.
 
     Parameters
@@ -513,6 +529,9 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         Only to decide whether the interval leaves room for "no sun".
     excluded_clipped : int
         Clipped pixels a region finder already left out (they bias the rest too).
+    stats : (TileStats, TileStats), optional
+        Precomputed lit and shadow tile statistics (from the region finder's
+        block sums, with `tile` their block size); not used by the median.
 
     Returns
     -------
@@ -531,16 +550,19 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     if image.is_mosaic and tile % image.cfa_pattern.shape[0]:
         raise RegionError(f"tile size {tile} must be a multiple of the CFA period")
     check_disjoint(lit, shadow)
-    if method == "edge":
-        # half-size tiles: twice the pairs along the edge, each closer to it
-        period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
-        tile = max(2 * period, tile // 2)
-    # the two regions in two threads: the numpy reductions release the GIL
-    from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        lf = pool.submit(region_tile_stats, image, lit, tile)
-        ss = region_tile_stats(image, shadow, tile)
-        ls = lf.result()
+    if stats is not None:
+        ls, ss = stats
+    else:
+        if method == "edge":
+            # half-size tiles: twice the pairs along the edge, each closer to it
+            period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
+            tile = max(2 * period, tile // 2)
+        # the two regions in two threads: the numpy reductions release the GIL
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            lf = pool.submit(region_tile_stats, image, lit, tile)
+            ss = region_tile_stats(image, shadow, tile)
+            ls = lf.result()
     for name, st, wm in (("lit", ls, lit), ("shadow", ss, shadow)):
         if st.n_pixels == 0:
             raise RegionError(f"every pixel of the {name} region is saturated (clipped); "

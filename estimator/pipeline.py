@@ -60,8 +60,14 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     """Measure a LinearImage with given WindowMasks and solve for the solid angle."""
     model = choose_scene_model(sun_zenith_rad, sky_view_lit, sky_view_shadow, incidence_source)
     excluded = auto.n_clipped_blocks * auto.block**2 if auto is not None else 0
+    kw = {}
+    if auto is not None and auto.block_sums is not None and method != "median":
+        # the region finder already summed every block: measure from those sums
+        tile = 8 if method == "edge" else 16  # as measure_ratio's own tiles
+        kw = dict(stats=(auto.tile_stats(image, "lit", tile), auto.tile_stats(image, "shadow", tile)),
+                  tile=auto.tile_size(tile))
     meas = measure_ratio(image, lit, shadow, method, sky_view_lit=model.sky_view_lit,
-                         sky_view_shadow=model.sky_view_shadow, excluded_clipped=excluded)
+                         sky_view_shadow=model.sky_view_shadow, excluded_clipped=excluded, **kw)
     est = solve(meas.ratio, luminance_ratio, ratio_ci=meas.ratio_ci,
                 luminance_ratio_ci=luminance_ratio_ci, model=model)
     ci = est.solid_angle_ci_sr

@@ -312,16 +312,62 @@ class AutoRegions:
     separation: float
     band_blocks: int
     n_clipped_blocks: int = 0
+    block_sums: np.ndarray = field(default=None, repr=False)
+    block_counts: np.ndarray = field(default=None, repr=False)
 
     LABELS = {0: "not used", 1: "shadow", 2: "lit", 3: "edge band", 4: "clipped",
               5: "noise floor"}
 
+    def tile_size(self, tile=16):
+        """Tile pitch used by :meth:`tile_stats`: whole blocks, at least `tile` px. [px]"""
+        return self.block * max(1, -(-tile // self.block))
 
-def _block_means(values, sat, block):
-    h, w = values.shape[0] // block, values.shape[1] // block
-    v = values[: h * block, : w * block].reshape(h, block, w, block)
-    s = sat[: h * block, : w * block].reshape(h, block, w, block)
-    return v.mean(axis=(1, 3), dtype=np.float64), s.any(axis=(1, 3))
+    def tile_stats(self, image, which, tile=16):
+        """TileStats of the lit or shadow blocks from the block sums: no pixel pass.
+
+        Blocks are merged k x k into tiles of at least `tile` pixels, so a tile
+        mean is never a single noisy pixel (its log would be biased).
+        """
+        from .measure import TileStats, _noise_sigma
+
+        k = self.tile_size(tile) // self.block
+        sel = self.labels == {"lit": 2, "shadow": 1}[which]
+        iy, ix = np.nonzero(sel)
+        ty, tx = iy // k, ix // k
+        key = ty * (int(tx.max()) + 1) + tx
+        uniq, inv = np.unique(key, return_inverse=True)
+        C = self.block_sums.shape[0]
+        sums = np.stack([np.bincount(inv, weights=self.block_sums[c][sel]) for c in range(C)])
+        counts = np.stack([np.bincount(inv, weights=self.block_counts[c][sel]) for c in range(C)])
+        size = k * self.block
+        cy = (uniq // (int(tx.max()) + 1) + 0.5) * size
+        cx = (uniq % (int(tx.max()) + 1) + 0.5) * size
+        wm = self.lit if which == "lit" else self.shadow
+        return TileStats(sums=sums, counts=counts, centers=np.stack([cy, cx], axis=1),
+                         n_saturated=0, noise_sigma=_noise_sigma(image, wm),
+                         channel_names=tuple(image.channel_names))
+
+
+def block_stats(image, block):
+    """Per-channel sums and counts of unsaturated pixels in each block, and saturated counts.
+
+    On a Bayer mosaic this reads the raw counts once (the rectangle fast path
+    of :mod:`estimator.measure`), so finding regions never builds a float
+    copy of the frame.
+
+    Returns
+    -------
+    sums, counts : (C, nby, nbx) float64 ndarrays
+    n_saturated : (nby, nbx) int ndarray
+    """
+    from .measure import region_tile_stats_raw
+
+    nby, nbx = image.shape[0] // block, image.shape[1] // block
+    whole = WindowMask(0, nby * block, 0, nbx * block,
+                       np.broadcast_to(np.True_, (nby * block, nbx * block)), solid=True)
+    sums, counts, n_sat = region_tile_stats_raw(image, whole, block)
+    C = sums.shape[0]
+    return sums.reshape(C, nby, nbx), counts.reshape(C, nby, nbx), n_sat.reshape(nby, nbx)
 
 
 def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.03, band_px=None,
@@ -367,7 +413,11 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     if h // block < 8 or w // block < 8:
         raise SegmentationError(f"image of {w}x{h} px is too small to find regions in; "
                                 "give --lit and --shadow rectangles")
-    means, sat = _block_means(image.data, image.saturated, block)
+    bsums, bcounts, bsat = block_stats(image, block)
+    n_all = bcounts.sum(axis=0)
+    # a block's mean over all its unsaturated pixels: every block holds the same CFA mix
+    means = np.where(n_all > 0, bsums.sum(axis=0) / np.maximum(n_all, 1), 0.0)
+    sat = bsat > 0
     floor = max(float(np.percentile(means, 0.1)), 0.0)
     positive = means > 0
     if np.count_nonzero(positive) < 64:
@@ -425,7 +475,8 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     return AutoRegions(lit=_upsample(lit_final, block, image.shape),
                        shadow=_upsample(shadow_final, block, image.shape),
                        labels=labels, block=block, threshold_log=thr, separation=float(sep),
-                       band_blocks=band, n_clipped_blocks=n_clipped)
+                       band_blocks=band, n_clipped_blocks=n_clipped,
+                       block_sums=bsums, block_counts=bcounts)
 
 
 def _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit, reach=40):
