@@ -455,7 +455,8 @@ def _method_edge(lit, shadow, tile):
     sh_idx = np.flatnonzero(oks)
     dist, near = cKDTree(shadow.centers[sh_idx]).query(lit.centers[okl])
     lit_idx = np.flatnonzero(okl)
-    reach = dist.min() + 1.5 * tile
+    # the row of lit tiles facing the shadow; wider when a band keeps them apart (auto)
+    reach = dist.min() + max(1.5 * tile, 0.25 * dist.min())
     pick = dist <= reach
     if pick.sum() < 3:
         raise RegionError("edge method: fewer than 3 tile pairs face each other across the "
@@ -480,7 +481,10 @@ def _method_edge(lit, shadow, tile):
     pair_logs = pair_logs[:, valid]
     si = si[valid]
     # the effective number of independent pairs is that of distinct shadow tiles
-    n_eff = max(len(np.unique(si)), 2)
+    n_eff = len(np.unique(si))
+    if n_eff < 5:
+        raise RegionError(f"edge method: only {n_eff} shadow tiles face the lit region across "
+                          "the edge; draw longer regions along the edge or use --method mean")
 
     uniq, inv = np.unique(si, return_inverse=True)
     unit_centers = shadow.centers[uniq]

@@ -164,8 +164,9 @@ class SyntheticScene:
         Raw mosaic with black level and noise, clipped at the white level.
     signal : (M, N) float32 ndarray
         Noise-free mosaic signal as a fraction of (white - black), unclipped.
-    rgb : (M, N, 3) float32 ndarray
-        Noise-free linear RGB signal (the same units), for EXR/display output.
+    radiance : (M, N) float32 ndarray
+        Scene radiance (irradiance x albedo x shading) before the camera; ``rgb``
+        is derived from it for EXR/display output.
     irradiance : (M, N) float32 ndarray
         Irradiance in units of pi*L_sky (before albedo and vignetting).
     sun_fraction : (M, N) float32 ndarray
@@ -178,13 +179,19 @@ class SyntheticScene:
     camera: CameraSpec
     counts: np.ndarray = field(repr=False)
     signal: np.ndarray = field(repr=False)
-    rgb: np.ndarray = field(repr=False)
+    radiance: np.ndarray = field(repr=False)
     irradiance: np.ndarray = field(repr=False)
     sun_fraction: np.ndarray = field(repr=False)
     exposure: float
     regions: dict
     penumbra_width_px: float
     clipped_fraction_lit: float
+
+    @property
+    def rgb(self):
+        """(M, N, 3) float32 noise-free linear RGB signal (computed on demand: 12 bytes/px)."""
+        gains = np.asarray(self.camera.channel_gains, np.float32) * np.float32(self.exposure)
+        return self.radiance[..., None] * gains[None, None, :]
 
     def truth(self):
         s = self.spec
@@ -238,11 +245,14 @@ def penumbra_width_px(occluder_height_px, sun_zenith_rad, sun_radius_rad):
 
 
 def _edge_coordinate(spec):
-    """Signed distance of every pixel centre from the penumbra's centre line, + toward the sun. [px]"""
-    y, x = np.mgrid[0:spec.height, 0:spec.width].astype(np.float64)
-    xc, yc = spec.shadow_fraction * spec.width, spec.height / 2.0
+    """Signed distance of pixel centres from the penumbra's centre line, + toward the sun. [px]
+
+    Broadcastable: (1, W) for a vertical edge, (H, W) otherwise.
+    """
+    y = (np.arange(spec.height) + 0.5 - spec.height / 2.0)[:, None]
+    x = (np.arange(spec.width) + 0.5 - spec.shadow_fraction * spec.width)[None, :]
     c, s = math.cos(spec.edge_angle_rad), math.sin(spec.edge_angle_rad)
-    return (x + 0.5 - xc) * c + (y + 0.5 - yc) * s
+    return x * c if s == 0 else x * c + y * s
 
 
 def _sun_fraction(u, spec):
@@ -250,36 +260,73 @@ def _sun_fraction(u, spec):
     h, t, a = spec.occluder_height_px, spec.sun_zenith_rad, spec.sun_radius_rad
     # the occluder edge sits above ground at u = h*tan(t) (penumbra centre at u = 0);
     # a point at u sees the edge at zenith angle zeta, and the sun centre beta = t - zeta past it.
-    zeta = np.arctan((h * math.tan(t) - u) / h)
-    return disk_visible_fraction((t - zeta) / a)
+    # Outside the band u_lo < u < u_hi the sun is wholly hidden or wholly seen.
+    u_lo, u_hi = h * (math.tan(t) - math.tan(t + a)), h * (math.tan(t) - math.tan(t - a))
+    frac = (u >= u_hi).astype(np.float32)
+    band = (u > u_lo) & (u < u_hi)
+    zeta = np.arctan((h * math.tan(t) - u[band]) / h)
+    frac[band] = disk_visible_fraction((t - zeta) / a)
+    return frac
 
 
 def _albedo(spec, rng):
+    """Albedo map (H, W) float32, or a scalar for a uniform surface."""
     shape = (spec.height, spec.width)
     if spec.texture == "uniform" or spec.texture_contrast == 0:
-        return np.full(shape, spec.albedo, np.float64)
+        if spec.texture not in ("uniform", "noise", "tiles"):
+            raise InputValueError(f"unknown texture {spec.texture!r}; use uniform, noise or tiles")
+        return np.float32(spec.albedo)
     if spec.texture == "noise":
         from scipy import ndimage
-        field_ = ndimage.gaussian_filter(rng.standard_normal(shape), spec.texture_scale_px,
-                                         mode="wrap")
-        field_ *= spec.texture_contrast / field_.std()
-        return spec.albedo * np.exp(field_ - spec.texture_contrast**2 / 2)
+        field_ = ndimage.gaussian_filter(rng.standard_normal(shape, dtype=np.float32),
+                                         spec.texture_scale_px, mode="wrap")
+        field_ *= np.float32(spec.texture_contrast / field_.std())
+        field_ -= np.float32(spec.texture_contrast**2 / 2)
+        np.exp(field_, out=field_)
+        field_ *= np.float32(spec.albedo)
+        return field_
     if spec.texture == "tiles":
         size = max(int(round(spec.texture_scale_px)), 2)
         ny, nx = -(-spec.height // size), -(-spec.width // size)
         levels = spec.albedo * np.exp(spec.texture_contrast * np.array([-1.0, 0.0, 1.0]))
-        tiles = levels[rng.integers(0, levels.size, (ny, nx))]
-        return np.kron(tiles, np.ones((size, size)))[: spec.height, : spec.width]
+        tiles = levels.astype(np.float32)[rng.integers(0, levels.size, (ny, nx))]
+        tiles = np.repeat(np.repeat(tiles, size, axis=0), size, axis=1)
+        return np.ascontiguousarray(tiles[: spec.height, : spec.width])
     raise InputValueError(f"unknown texture {spec.texture!r}; use uniform, noise or tiles")
 
 
 def _shading(spec):
-    """Vignetting times illumination gradient (camera and sky-side, both multiplicative)."""
-    y, x = np.mgrid[0:spec.height, 0:spec.width].astype(np.float64)
-    xn = (x + 0.5) / spec.width - 0.5
-    yn = (y + 0.5) / spec.height - 0.5
-    r2 = (xn**2 + yn**2) / 0.5  # 1 at the corners
-    return (1.0 - spec.vignetting * r2) * (1.0 + spec.gradient * xn)
+    """Vignetting times illumination gradient (camera and sky-side, both multiplicative).
+
+    A scalar 1 when there is neither; otherwise broadcastable to (H, W).
+    """
+    if spec.vignetting == 0 and spec.gradient == 0:
+        return np.float32(1.0)
+    xn = ((np.arange(spec.width) + 0.5) / spec.width - 0.5)[None, :].astype(np.float32)
+    yn = ((np.arange(spec.height) + 0.5) / spec.height - 0.5)[:, None].astype(np.float32)
+    r2 = (xn**2 + yn**2) / np.float32(0.5)  # 1 at the corners
+    return (1.0 - np.float32(spec.vignetting) * r2) * (1.0 + np.float32(spec.gradient) * xn)
+
+
+def _noisy_dn(dn, camera, rng):
+    """Shot noise (Poisson in electrons; its Gaussian limit above 50 e-) and read noise. [DN]"""
+    g = camera.gain_e_per_dn
+    lam = np.clip(dn, 0, None) * np.float32(g)
+    small = lam < 50.0
+    if small.any():
+        e = np.empty_like(lam)
+        e[small] = rng.poisson(lam[small])
+        big = ~small
+        e[big] = lam[big] + np.sqrt(lam[big]) * rng.standard_normal(int(big.sum()), dtype=np.float32)
+    else:
+        # same mean and variance as Poisson; skewness 1/sqrt(lam) < 0.14
+        e = rng.standard_normal(lam.shape, dtype=np.float32)
+        e *= np.sqrt(lam)
+        e += lam
+    e /= np.float32(g)
+    if camera.read_noise_dn > 0:
+        e += rng.standard_normal(e.shape, dtype=np.float32) * np.float32(camera.read_noise_dn)
+    return e
 
 
 def _validate(spec, cam):
@@ -364,12 +411,12 @@ def render_scene(spec=SceneSpec(), camera=CameraSpec(), *, region_margin_px=None
     """
     _validate(spec, camera)
     rng = np.random.default_rng(spec.seed)
-    u = _edge_coordinate(spec)
-    frac = _sun_fraction(u, spec)
+    shape = (spec.height, spec.width)
+    frac = _sun_fraction(_edge_coordinate(spec), spec)
     sun = spec.luminance_ratio * spec.solid_angle_sr * math.cos(spec.sun_zenith_rad) / math.pi
-    sky = spec.sky_view_shadow + frac * (spec.sky_view_lit - spec.sky_view_shadow)
-    irradiance = sun * frac + sky
-    radiance = irradiance * _albedo(spec, rng) * _shading(spec)
+    sky = spec.sky_view_shadow + frac * np.float32(spec.sky_view_lit - spec.sky_view_shadow)
+    irradiance = (np.float32(sun) * frac + sky).astype(np.float32)
+    radiance = np.broadcast_to(irradiance * _albedo(spec, rng) * _shading(spec), shape)
 
     width = penumbra_width_px(spec.occluder_height_px, spec.sun_zenith_rad, spec.sun_radius_rad)
     margin = region_margin_px if region_margin_px is not None else max(4.0, 0.05 * width + 4.0)
@@ -377,32 +424,34 @@ def render_scene(spec=SceneSpec(), camera=CameraSpec(), *, region_margin_px=None
 
     pattern = CFA_PATTERNS[camera.cfa]
     gains = np.array([camera.channel_gains[0], camera.channel_gains[1],
-                      camera.channel_gains[2], camera.channel_gains[1]])
-    chan = np.tile(pattern, (spec.height // 2, spec.width // 2))
-    mosaic = radiance * gains[chan]
+                      camera.channel_gains[2], camera.channel_gains[1]], np.float32)
+    mosaic = np.empty(shape, np.float32)
+    for i in range(2):
+        for j in range(2):
+            np.multiply(radiance[i::2, j::2], gains[pattern[i, j]], out=mosaic[i::2, j::2])
     lit_mask = _region_mask(spec, regions, "lit")
     if camera.clip_fraction:
         exposure = 1.0 / np.quantile(mosaic[lit_mask], 1.0 - camera.clip_fraction)
     else:
-        green = (chan == 1) | (chan == 3)
+        green = np.zeros(shape, bool)
+        for i in range(2):
+            for j in range(2):
+                green[i::2, j::2] = pattern[i, j] in (1, 3)
         exposure = camera.lit_level / np.median(mosaic[lit_mask & green])
-    signal = (mosaic * exposure).astype(np.float32)
-    rgb = (radiance[..., None] * np.asarray(camera.channel_gains)[None, None, :]
-           * exposure).astype(np.float32)
+    signal = mosaic
+    signal *= np.float32(exposure)
 
-    black = np.tile(camera.black_tile(), (spec.height // 2, spec.width // 2))
-    span = camera.white_level - black
-    dn = signal.astype(np.float64) * span
+    black = np.tile(camera.black_tile().astype(np.float32), (spec.height // 2, spec.width // 2))
+    dn = signal * (np.float32(camera.white_level) - black)
     if camera.gain_e_per_dn is not None:
-        g = camera.gain_e_per_dn
-        dn = rng.poisson(np.clip(dn, 0, None) * g) / g
-        if camera.read_noise_dn > 0:
-            dn = dn + rng.normal(0.0, camera.read_noise_dn, dn.shape)
-    counts = np.clip(np.rint(black + dn), 0, camera.white_level).astype(np.uint16)
+        dn = _noisy_dn(dn, camera, rng)
+    dn += black
+    np.rint(dn, out=dn)
+    counts = np.clip(dn, 0, camera.white_level).astype(np.uint16)
     clipped = float(np.mean(counts[lit_mask] >= camera.white_level))
-    return SyntheticScene(spec=spec, camera=camera, counts=counts, signal=signal, rgb=rgb,
-                          irradiance=irradiance.astype(np.float32),
-                          sun_fraction=frac.astype(np.float32), exposure=float(exposure),
+    return SyntheticScene(spec=spec, camera=camera, counts=counts, signal=signal,
+                          radiance=radiance, irradiance=np.broadcast_to(irradiance, shape),
+                          sun_fraction=np.broadcast_to(frac, shape), exposure=float(exposure),
                           regions=regions, penumbra_width_px=float(width),
                           clipped_fraction_lit=clipped)
 

@@ -130,12 +130,24 @@ def test_per_channel_ratios_reported():
 
 
 def test_auto_regions_pipeline_within_one_percent(tmp_path):
+    spec = synth.SceneSpec(width=480, height=320, seed=6)
+    scene = synth.render_scene(spec, synth.CameraSpec(gain_e_per_dn=4.0, read_noise_dn=2.0))
+    p, _ = synth.write_scene(scene, tmp_path / "a.dng")
+    for method in METHODS:
+        res = measure_photo(p, auto=True, method=method)
+        assert res.region_source == "auto"
+        assert res.measurement.ratio == pytest.approx(5.0, rel=0.01), method
+
+
+def test_auto_regions_textured_truth_within_interval(tmp_path):
+    # texture makes the two regions' mean albedo differ by chance (~1.5% here): the
+    # interval must say so; 4 standard errors, as one realisation is tested
     spec = synth.SceneSpec(width=480, height=320, texture="noise", texture_contrast=0.1, seed=6)
     scene = synth.render_scene(spec, synth.CameraSpec(gain_e_per_dn=4.0, read_noise_dn=2.0))
     p, _ = synth.write_scene(scene, tmp_path / "a.dng")
-    res = measure_photo(p, auto=True)
-    assert res.region_source == "auto"
-    assert res.measurement.ratio == pytest.approx(5.0, rel=0.01)
+    m = measure_photo(p, auto=True).measurement
+    assert abs(math.log(m.ratio / 5.0)) < 4 * m.log_ratio_se
+    assert m.log_ratio_se > 0.003  # and the texture shows in the interval
 
 
 # ---------------------------------------------------------------- failures
