@@ -89,6 +89,16 @@ def build_parser():
                    help="treat integer TIFF/PNG values as linear")
     m.add_argument("--assume-srgb", action="store_true",
                    help="decode JPEG/PNG with the inverse sRGB curve (approximate, flagged)")
+    m.add_argument("--model", default="auto", choices=("auto", "textbook", "incidence", "sky_view"),
+                   help="scene model rung (default auto: use what the scene supplies)")
+    m.add_argument("--sun-azimuth", type=_finite, metavar="DEG",
+                   help="sun azimuth east of north, for a tilted surface [deg]")
+    m.add_argument("--surface-tilt", type=_finite, default=0.0, metavar="DEG",
+                   help="tilt of the measured surface from horizontal [deg]")
+    m.add_argument("--surface-azimuth", type=_finite, default=0.0, metavar="DEG",
+                   help="azimuth the tilted surface faces, east of north [deg]")
+    m.add_argument("--utc-offset", metavar="+HH:MM",
+                   help="time zone of the photo's EXIF time, for the sun's position")
     m.add_argument("--report", metavar="FILE", help="write the report figure (png, pdf, svg)")
     m.add_argument("--force", action="store_true", help="overwrite the report file")
     scene_args(m)
@@ -214,6 +224,7 @@ def _print_measurement(res, out):
 def cmd_measure(args, out):
     from .pipeline import measure_photo
     from .regions import parse_rect
+    from .sun import parse_utc_offset
 
     if args.report:
         from ._io import check_writable
@@ -226,7 +237,12 @@ def cmd_measure(args, out):
                         luminance_ratio_ci=args.luminance_ratio_ci,
                         sun_zenith_rad=_incidence_rad(args), sky_view_lit=args.sky_view_lit,
                         sky_view_shadow=args.sky_view_shadow, assume_linear=args.assume_linear,
-                        assume_srgb=args.assume_srgb)
+                        assume_srgb=args.assume_srgb, model=args.model,
+                        sun_azimuth_rad=(math.radians(args.sun_azimuth)
+                                         if args.sun_azimuth is not None else None),
+                        surface_tilt_rad=math.radians(args.surface_tilt),
+                        surface_azimuth_rad=math.radians(args.surface_azimuth),
+                        utc_offset=parse_utc_offset(args.utc_offset) if args.utc_offset else None)
     _finish_measurement(res, args, out)
     return 0
 

@@ -66,6 +66,8 @@ class Metadata:
     flip : int
         LibRaw orientation code (0 none, 3 180 deg, 5 90 CCW, 6 90 CW); the
         data are *not* flipped.
+    utc_offset : str or None
+        The capture time's offset from UTC (EXIF OffsetTimeOriginal), when recorded.
     """
 
     exposure_time_s: float | None = None
@@ -78,6 +80,7 @@ class Metadata:
     make: str | None = None
     model: str | None = None
     flip: int = 0
+    utc_offset: str | None = None
 
     def to_dict(self):
         return asdict(self)
@@ -280,7 +283,7 @@ def load_linear(path, mode=None, *, assume_linear=False, assume_srgb=False):
             "DNG, EXR or TIFF file") from None
 
 
-def from_array(values, *, saturated=None, path=None, known_linear=True):
+def from_array(values, *, saturated=None, path=None, known_linear=True, metadata=None):
     """Wrap an in-memory linear (M, N) array as a LinearImage (for notebooks and tests)."""
     values = np.asarray(values, dtype=np.float32)
     if values.ndim != 2 or values.size == 0:
@@ -289,7 +292,7 @@ def from_array(values, *, saturated=None, path=None, known_linear=True):
     return LinearImage(path=path, source_format="array", mode="linear",
                        frame_shape=values.shape, scale=1, cfa_pattern=None,
                        channel_names=("Y",), known_linear=known_linear, approximate=False,
-                       metadata=Metadata(), _values=values, _saturated=sat)
+                       metadata=metadata or Metadata(), _values=values, _saturated=sat)
 
 
 # ====================================================================== RAW
@@ -470,6 +473,9 @@ def _tiff_metadata(path):
             out["capture_time"] = _dt.datetime.strptime(t.strip()[:19], "%Y:%m:%d %H:%M:%S").isoformat()
         except ValueError:
             pass
+    off = tags.get("OffsetTimeOriginal") or tags.get("OffsetTime")
+    if isinstance(off, str) and off.strip():
+        out["utc_offset"] = off.strip().strip("\x00")
     iso = tags.get("ISOSpeedRatings") or tags.get("PhotographicSensitivity")
     if isinstance(iso, (tuple, list)):
         iso = iso[0] if iso else None

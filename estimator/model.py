@@ -50,7 +50,7 @@ class SceneModel:
 
 
 def choose_scene_model(incidence_rad=None, sky_view_lit=None, sky_view_shadow=None,
-                       incidence_source="the user"):
+                       incidence_source="the user", view_source="given", note=""):
     """Pick the lowest rung that holds the parameters the scene supplies.
 
     Parameters
@@ -61,6 +61,10 @@ def choose_scene_model(incidence_rad=None, sky_view_lit=None, sky_view_shadow=No
         Sky view factors, None for open sky. [unitless]
     incidence_source : str
         Where the incidence came from, for the reason text.
+    view_source : str
+        Where the view factors came from.
+    note : str
+        Appended to the reason (e.g. why a rung was not used).
     """
     inc = 0.0 if incidence_rad is None else float(incidence_rad)
     vl = 1.0 if sky_view_lit is None else float(sky_view_lit)
@@ -68,18 +72,19 @@ def choose_scene_model(incidence_rad=None, sky_view_lit=None, sky_view_shadow=No
     # validate once, with the solver's own messages
     rad.no_signal_ratio(vl, vs)
     rad.sun_solid_angle(10.0 * vl / vs + 1.0, 1.0, inc, vl, vs)
+    tail = f"; {note}" if note else ""
     if vl != 1.0 or vs != 1.0:
-        reason = (f"sky view factors V_lit={vl:.3g}, V_shadow={vs:.3g} given"
+        reason = (f"sky view factors V_lit={vl:.3g}, V_shadow={vs:.3g} ({view_source})"
                   + (f"; sun incidence {math.degrees(inc):.4g} deg from {incidence_source}"
                      if inc else "; sun at zenith assumed"))
-        return SceneModel("sky_view", reason, inc, vl, vs)
+        return SceneModel("sky_view", reason + tail, inc, vl, vs)
     if inc != 0.0:
         return SceneModel("incidence",
                           f"sun incidence {math.degrees(inc):.4g} deg from {incidence_source}; "
-                          "open sky assumed", inc)
+                          "open sky assumed" + tail, inc)
     return SceneModel("textbook",
                       "no sun angle or sky view factors given: sun at zenith, open sky, "
-                      "horizontal surface assumed")
+                      "horizontal surface assumed" + tail)
 
 
 @dataclass(frozen=True)

@@ -53,12 +53,97 @@ class PhotoResult:
         return out
 
 
+MODELS = ("auto", "textbook", "incidence", "sky_view")
+
+
+def resolve_scene_model(image=None, *, model="auto", sun_zenith_rad=None, sun_azimuth_rad=None,
+                        surface_tilt_rad=0.0, surface_azimuth_rad=0.0, sky_view_lit=None,
+                        sky_view_shadow=None, geometry=None, utc_offset=None):
+    """Choose the scene-model rung from what the user and the photo supply.
+
+    ``auto`` uses every parameter the scene supplies and nothing else: the
+    sun's angle from the user, else from the photo's time and GPS (pvlib);
+    view factors from the user, else from the regions file's geometry.
+    ``textbook``, ``incidence`` and ``sky_view`` force a rung and fail clearly
+    when its parameters are missing.
+
+    Returns
+    -------
+    SceneModel
+    """
+    import math as _m
+
+    from .errors import EstimatorError
+    from .skyview import sky_view_from_geometry
+    from .sun import incidence_angle, parse_utc_offset, sun_from_metadata
+
+    if model not in MODELS:
+        raise EstimatorError(f"unknown model {model!r}; use one of {', '.join(MODELS)}")
+    given_angle = sun_zenith_rad is not None
+    given_view = sky_view_lit is not None or sky_view_shadow is not None
+    if model == "textbook":
+        if given_angle or given_view or surface_tilt_rad:
+            raise EstimatorError("--model textbook assumes the sun at zenith and open sky: "
+                                 "drop the sun angle / view factor options, or use --model auto")
+        return choose_scene_model()
+    note = ""
+    inc, inc_src = None, "the user"
+    if given_angle:
+        inc = sun_zenith_rad
+        if surface_tilt_rad:
+            if sun_azimuth_rad is None:
+                raise EstimatorError("a tilted surface needs the sun's azimuth too: give "
+                                     "--sun-azimuth")
+            inc = incidence_angle(sun_zenith_rad, sun_azimuth_rad, surface_tilt_rad,
+                                  surface_azimuth_rad)
+            inc_src = (f"the user's sun position on a surface tilted "
+                       f"{_m.degrees(surface_tilt_rad):.3g} deg")
+    elif image is not None and model in ("auto", "incidence", "sky_view"):
+        md = image.metadata
+        if md.capture_time and md.gps_latitude_deg is not None:
+            tz = utc_offset
+            if tz is None and md.utc_offset:
+                tz = parse_utc_offset(md.utc_offset)
+            try:
+                pos, why = sun_from_metadata(md, tz)
+            except EstimatorError as exc:
+                if model == "incidence":
+                    raise
+                note = f"sun angle not computed ({exc})"
+            else:
+                inc = incidence_angle(pos.zenith_rad, pos.azimuth_rad, surface_tilt_rad,
+                                      surface_azimuth_rad)
+                inc_src = why.split(" from ", 1)[1] if " from " in why else why
+    if model == "incidence" and inc is None:
+        raise EstimatorError("--model incidence needs the sun's angle: give --sun-zenith or "
+                             "--sun-elevation, or a photo with capture time and GPS")
+    vl, vs, v_src = sky_view_lit, sky_view_shadow, "given"
+    if not given_view and geometry:
+        srcs = []
+        if "lit" in geometry:
+            vl, why = sky_view_from_geometry(geometry["lit"])
+            srcs.append(f"lit: {why}")
+        if "shadow" in geometry:
+            vs, why = sky_view_from_geometry(geometry["shadow"])
+            srcs.append(f"shadow: {why}")
+        v_src = "from the regions file's geometry: " + ", ".join(srcs)
+    if model == "sky_view" and vl is None and vs is None:
+        raise EstimatorError("--model sky_view needs view factors: give --sky-view-lit/"
+                             "--sky-view-shadow or a geometry entry in the regions file")
+    return choose_scene_model(inc, vl, vs, inc_src, v_src, note)
+
+
 def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK_LUMINANCE_RATIO,
                   luminance_ratio_ci=None, sun_zenith_rad=None, sky_view_lit=None,
                   sky_view_shadow=None, region_source="user", auto=None, truth=None,
-                  incidence_source="the user"):
-    """Measure a LinearImage with given WindowMasks and solve for the solid angle."""
-    model = choose_scene_model(sun_zenith_rad, sky_view_lit, sky_view_shadow, incidence_source)
+                  incidence_source="the user", model=None):
+    """Measure a LinearImage with given WindowMasks and solve for the solid angle.
+
+    `model` (a SceneModel) overrides the rung chosen from the other scene arguments.
+    """
+    if model is None:
+        model = choose_scene_model(sun_zenith_rad, sky_view_lit, sky_view_shadow,
+                                   incidence_source)
     excluded = auto.n_clipped_blocks * auto.block**2 if auto is not None else 0
     kw = {}
     if auto is not None and auto.block_sums is not None and method != "median":
@@ -82,7 +167,8 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
 def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False, method="mean",
                   mode=None, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, luminance_ratio_ci=None,
                   sun_zenith_rad=None, sky_view_lit=None, sky_view_shadow=None,
-                  assume_linear=False, assume_srgb=False):
+                  assume_linear=False, assume_srgb=False, model="auto", sun_azimuth_rad=None,
+                  surface_tilt_rad=0.0, surface_azimuth_rad=0.0, utc_offset=None):
     """Measure a photo file.
 
     Parameters
@@ -97,6 +183,12 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     method, mode, luminance_ratio, ... :
         See :func:`estimator.measure.measure_ratio` and :func:`estimator.model.solve`.
         ``sun_zenith_rad`` None means "not given".
+    model : {'auto', 'textbook', 'incidence', 'sky_view'}
+        Scene-model rung; see :func:`resolve_scene_model`.
+    sun_azimuth_rad, surface_tilt_rad, surface_azimuth_rad : float
+        For a tilted surface. [rad]
+    utc_offset : datetime.tzinfo, optional
+        Time zone of the photo's EXIF time (for the sun's position).
 
     Returns
     -------
@@ -113,10 +205,17 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     image = load_linear(path, mode, assume_linear=assume_linear, assume_srgb=assume_srgb)
     truth = None
     found = None
+    geometry = None
     if regions_file is not None:
         lit, shadow, doc = load_regions_file(regions_file)
         truth = doc.get("truth") if isinstance(doc, dict) else None
+        geometry = doc.get("geometry") if isinstance(doc, dict) else None
         source = "file"
+    scene = resolve_scene_model(image, model=model, sun_zenith_rad=sun_zenith_rad,
+                                sun_azimuth_rad=sun_azimuth_rad, surface_tilt_rad=surface_tilt_rad,
+                                surface_azimuth_rad=surface_azimuth_rad, sky_view_lit=sky_view_lit,
+                                sky_view_shadow=sky_view_shadow, geometry=geometry,
+                                utc_offset=utc_offset)
     if auto:
         found = find_regions(image)
         lit_wm, shadow_wm, source = found.lit, found.shadow, "auto"
@@ -125,9 +224,8 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
         shadow_wm = to_window_mask(shadow, image.frame_shape, image.scale, "shadow")
         source = source if regions_file is not None else "user"
     return measure_image(image, lit_wm, shadow_wm, method=method, luminance_ratio=luminance_ratio,
-                         luminance_ratio_ci=luminance_ratio_ci, sun_zenith_rad=sun_zenith_rad,
-                         sky_view_lit=sky_view_lit, sky_view_shadow=sky_view_shadow,
-                         region_source=source, auto=found, truth=truth)
+                         luminance_ratio_ci=luminance_ratio_ci, region_source=source, auto=found,
+                         truth=truth, model=scene)
 
 
 def degrees_or_none(value):
