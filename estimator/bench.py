@@ -295,9 +295,10 @@ def _accuracy(folder, size, noises, seeds, methods):
 
 def stressors(quick):
     """name -> (x label, [(level value, SceneSpec changes, CameraSpec changes, extra)])."""
-    n = 4 if quick else 6
+    n = 2 if quick == "tiny" else 4 if quick else 6
+
     def take(xs):
-        return xs[:n] if quick else xs
+        return xs[:n]
     return {
         "shadow SNR": ("lit level [fraction of white]", [
             (v, {}, dict(lit_level=v, gain_e_per_dn=0.25, read_noise_dn=8.0), {})
@@ -513,8 +514,12 @@ def stability_figure(stab_rows, methods, quick):
     return fig
 
 
-def run_bench(folder, *, quick=False, force=False, out=None):
-    """Run the benchmark and write tables, charts and a summary into `folder`."""
+def run_bench(folder, *, quick=False, force=False, out=None, tiny=False):
+    """Run the benchmark and write tables, charts and a summary into `folder`.
+
+    ``tiny`` is a seconds-long configuration for the test suite (a few methods, one
+    seed, two levels per stressor); its numbers mean nothing.
+    """
     from .report import save_figure
 
     out = out or sys.stdout
@@ -523,9 +528,18 @@ def run_bench(folder, *, quick=False, force=False, out=None):
     os.makedirs(folder, exist_ok=True)
     check_writable([os.path.join(folder, n) for n in names], force)
     methods = all_methods()
+    if tiny:
+        keep = {"mosaic/file/mean", "mosaic/auto/mean", "mosaic/file/fit",
+                "baseline: JPEG as linear", "baseline: rawpy linear postprocess"}
+        methods = [m for m in methods if m.name in keep]
     t_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="sunangle-bench-") as tmp:
-        if quick:
+        if tiny:
+            speed_rows, gen = _speed(tmp, [0.05], 1, methods, out)
+            acc_rows = _accuracy(tmp, (200, 160), ["low"], 1, methods)
+            stab_rows = _stability(tmp, (200, 160), 1, methods, quick="tiny")
+            mem = _peak_memory(tmp, 0.05)
+        elif quick:
             speed_rows, gen = _speed(tmp, [0.3, 1.0], 1, methods, out)
             acc_rows = _accuracy(tmp, (320, 240), ["low", "high"], 2, methods)
             stab_rows = _stability(tmp, (240, 160), 1, methods, quick=True)

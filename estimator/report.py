@@ -216,7 +216,7 @@ def _sun_panel(ax, est, m, truth):
     om = est.solid_angle_sr
     ci = est.solid_angle_ci_sr
     ax.set_yticks([])
-    ax.errorbar([om], [0.62], xerr=[[om - ci[0]], [ci[1] - om]] if ci else None, fmt="o",
+    ax.errorbar([om], [0.82], xerr=[[om - ci[0]], [ci[1] - om]] if ci else None, fmt="o",
                 color="0.1", capsize=5, ms=8, label="this photo", gid="solid-angle")
     ax.axvline(SUN_SOLID_ANGLE_SR, color=COLORS["sun"], ls="--", lw=1.5,
                label=f"real sun {SUN_SOLID_ANGLE_SR:.3g} sr")
@@ -240,8 +240,9 @@ def _sun_panel(ax, est, m, truth):
         f"K = {d['luminance_ratio']:.6g}",
         "flags: " + (", ".join(m.flag_names) if m.flags else "none"),
     ]
-    ax.text(0.01, 0.02, "\n".join(_wrap(t, 110) for t in lines), transform=ax.transAxes,
-            fontsize=9, va="bottom", family="monospace", gid="summary-text")
+    ax.text(0.01, 0.02, "\n".join(_wrap(t, 78) for t in lines), transform=ax.transAxes,
+            fontsize=8.5, va="bottom", family="monospace", gid="summary-text",
+            bbox=dict(facecolor="white", alpha=0.9, edgecolor="0.8"))
     ax.set_title("solid angle against the real sun")
 
 
