@@ -365,6 +365,8 @@ def main(argv=None, out=None):
     except EstimatorError as exc:
         print(f"sunangle {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # output piped into head & co.
+        return 0
     except OSError as exc:
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"sunangle {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
