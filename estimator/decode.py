@@ -158,7 +158,7 @@ class LinearImage:
             return self._saturated
         if self._counts is None:
             return np.zeros(self.shape, bool)
-        return self._counts >= self._tile(self._saturation_tile, self._counts.shape, 0, 0)
+        return self._clipped(self._counts, 0, 0)
 
     @cached_property
     def channel_index(self):
@@ -186,7 +186,7 @@ class LinearImage:
         else:
             counts = self._counts[y0:y1, x0:x1]
             vals = self._normalise(counts, y0, x0)
-            sat = counts >= self._tile(self._saturation_tile, counts.shape, y0, x0)
+            sat = self._clipped(counts, y0, x0)
         chans = None
         if self.cfa_pattern is not None:
             chans = self._tile(self.cfa_pattern, vals.shape, y0, x0)
@@ -194,10 +194,29 @@ class LinearImage:
 
     # -------------------------------------------------------------- helpers
     def _normalise(self, counts, y0, x0):
-        black = self._tile(self._black_tile, counts.shape, y0, x0)
-        inv = self._tile(self._range_tile, counts.shape, y0, x0)
-        out = np.subtract(counts, black, dtype=np.float32)
-        out *= inv
+        """(counts - black) * 1/(white - black), per CFA cell, with no full-size temporaries."""
+        n, m = self._black_tile.shape
+        out = np.empty(counts.shape, np.float32)
+        for i in range(n):
+            for j in range(m):
+                b = self._black_tile[(y0 + i) % n, (x0 + j) % m]
+                r = self._range_tile[(y0 + i) % n, (x0 + j) % m]
+                cell = out[i::n, j::m]
+                np.subtract(counts[i::n, j::m], b, out=cell, dtype=np.float32)
+                cell *= r
+        return out
+
+    def _clipped(self, counts, y0, x0):
+        """counts >= the saturation level of each CFA cell."""
+        t = self._saturation_tile
+        n, m = t.shape
+        if np.all(t == t.flat[0]):
+            return counts >= t.flat[0]
+        out = np.empty(counts.shape, bool)
+        for i in range(n):
+            for j in range(m):
+                np.greater_equal(counts[i::n, j::m], t[(y0 + i) % n, (x0 + j) % m],
+                                 out=out[i::n, j::m])
         return out
 
     @staticmethod

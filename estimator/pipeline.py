@@ -15,7 +15,7 @@ from .regions import find_regions, load_regions_file, to_window_mask
 __all__ = ["PhotoResult", "measure_photo", "measure_image", "IMPRECISE"]
 
 #: Relative half-width of the solid angle's interval above which `imprecise` is raised.
-IMPRECISE = 0.05
+IMPRECISE = 0.025  # a 5% error is then a 4-sigma event, not a silent one
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     if ci is not None and (ci[1] - ci[0]) / 2 > IMPRECISE * est.solid_angle_sr:
         meas = replace(meas, flags=meas.flags + (Flag(
             "imprecise", f"the solid angle's interval [{ci[0]:.3g}, {ci[1]:.3g}] sr spans more "
-            f"than +/-{100 * IMPRECISE:.0f}%: do not read the estimate to better than that"),))
+            f"than +/-{100 * IMPRECISE:g}%: do not read the estimate to better than that"),))
     return PhotoResult(image=image, measurement=meas, estimate=est, region_source=region_source,
                        lit=lit, shadow=shadow, auto=auto, truth=truth)
 

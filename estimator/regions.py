@@ -423,6 +423,10 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     if np.count_nonzero(positive) < 64:
         raise SegmentationError("the image is black (no positive values): no lit/shadow structure")
     logv = np.log(np.where(positive, means, np.min(means[positive])))
+    # a block with every pixel clipped has no mean, but it is certainly bright
+    full_clip = sat & (n_all == 0)
+    logv[full_clip] = logv[positive].max()
+    positive = positive | full_clip
     smooth = filters.gaussian(logv, sigma=1.0, preserve_range=True)
     usable = positive & ~sat
     vals = smooth[usable]

@@ -56,7 +56,10 @@ def test_bundled_samples_within_one_percent(name, method):
     # test checks calibration), so here the truth must be within 4 standard errors
     assert abs(math.log(m.ratio / t["ratio"])) < 4 * m.log_ratio_se
     assert res.estimate.solid_angle_sr == pytest.approx(t["solid_angle_sr"], rel=0.02)
-    assert m.flags == ()
+    # the edge method uses only the tiles along the edge: on the textured sample its
+    # interval is wider than +/-2.5% of the solid angle, and it says so
+    allowed = {"imprecise"} if method == "edge" else set()
+    assert set(m.flag_names) <= allowed
 
 
 @pytest.mark.parametrize("method", METHODS)
