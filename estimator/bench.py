@@ -304,7 +304,7 @@ def stressors(quick):
             (v, {}, dict(lit_level=v, gain_e_per_dn=0.25, read_noise_dn=8.0), {})
             for v in take([0.45, 0.05, 0.01, 0.004, 0.002, 0.001])]),
         "clipped fraction": ("clipped fraction of the lit region", [
-            (v, dict(texture="noise", texture_contrast=0.2), dict(clip_fraction=v or None), {})
+            (v, dict(texture="noise", texture_contrast=0.05), dict(clip_fraction=v or None), {})
             for v in take([0.0, 0.05, 0.15, 0.3, 0.5, 0.7])]),
         "shadow area": ("shadow fraction of the image width", [
             (v, dict(shadow_fraction=v), {}, {}) for v in take([0.5, 0.2, 0.1, 0.06, 0.04, 0.03])]),
@@ -322,6 +322,12 @@ def stressors(quick):
             (v, dict(occluder_height_px=6000), {}, {"margin": v})
             for v in take([8, 0, -8, -16, -24, -32])]),
     }
+
+
+SHORT_UNITS = {"shadow SNR": "lit level", "clipped fraction": "of lit region",
+               "shadow area": "of width", "texture contrast": "log sd, tiles",
+               "penumbra width": "occluder height px", "illumination gradient": "across width",
+               "display encoding": "1 JPEG, 2 inverse sRGB", "regions in penumbra": "margin px"}
 
 
 def _stability(folder, size, seeds, methods, quick):
@@ -503,14 +509,15 @@ def stability_figure(stab_rows, methods, quick):
     for i in range(len(names)):
         for j in range(len(snames)):
             ax.text(j, i, labels[i][j], ha="center", va="center", fontsize=8)
-    ax.set_xticks(range(len(snames)), [f"{s}\n({table[s][0]})" for s in snames], fontsize=7)
+    ax.set_xticks(range(len(snames)), [f"{s}\n[{SHORT_UNITS.get(s, '')}]" for s in snames],
+                  fontsize=8, rotation=25, ha="right")
     ax.set_yticks(range(len(names)), names, fontsize=8)
     for k, lab in enumerate(["never over 5%", "refused (error, no number)",
                              "over 5%, flagged", "over 5%, SILENT"]):
         ax.scatter([], [], marker="s", s=80, color=cmap(k), label=lab)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=4, fontsize=8)
-    ax.set_title("where each method breaks down: first stress level with a solid-angle error over "
-                 "5% (cell text), and whether it said so")
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4, fontsize=8, frameon=False)
+    ax.set_title("where each method breaks down: the first stress level with a solid-angle error "
+                 "over 5% (cell text), and whether it said so", pad=28, fontsize=10)
     return fig
 
 
