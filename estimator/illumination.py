@@ -158,7 +158,7 @@ def _pitch(stats):
 
 
 def fit_illumination(lit_stats, shadow_stats, frame_shape, scale=1, surface=None,
-                     edge_tiles=2.0, channel=None):
+                     edge_tiles=1.0, channel=None):
     """Fit the constant and gradient surfaces to tile log means; choose by BIC.
 
     Parameters

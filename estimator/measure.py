@@ -622,6 +622,16 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     flags = _flags(image, ls, ss, lit, shadow, ratio, ci, per, snr, tex_l, tex_s,
                    sky_view_lit / sky_view_shadow, method, n_pairs, excluded_clipped)
     flags += _illumination_flags(illum, method, log_r, se)
+    if method == "edge":
+        # the edge pairs sit nearest the penumbra: check them against the region means
+        m_log, m_var, _, _ = _method_mean(ls, ss, tile)
+        gap = log_r - m_log
+        if abs(gap) > max(3 * math.sqrt(var + m_var), 0.02):
+            flags.append(Flag("method_disagreement",
+                              f"the edge pairs give {ratio:.4f} but the region means "
+                              f"{math.exp(m_log):.4f}: the regions may reach into the penumbra "
+                              "(the pairs are nearest it; then trust the means) or cover "
+                              "different materials (then trust the pairs)"))
     return RatioMeasurement(
         ratio=ratio, ratio_ci=ci, method=method, confidence=confidence,
         channels=tuple(channels), flags=tuple(flags), n_lit=ls.n_pixels, n_shadow=ss.n_pixels,

@@ -315,6 +315,17 @@ def test_flag_penumbra_when_regions_reach_into_it():
     assert "penumbra" not in _measure(synth.render_scene(spec)).flag_names
 
 
+def test_edge_method_flags_disagreement_with_the_means_in_a_small_image():
+    # too small for the penumbra strips test; the edge pairs still say something is off
+    spec = synth.SceneSpec(width=240, height=160, occluder_height_px=6000.0)
+    bad = synth.render_scene(spec, region_margin_px=-16)
+    m = _measure(bad, "edge")
+    assert abs(m.ratio / 5 - 1) > 0.05
+    assert {"method_disagreement", "penumbra"} & set(m.flag_names)
+    good = _measure(synth.render_scene(spec), "edge")
+    assert "method_disagreement" not in good.flag_names
+
+
 def test_flag_imprecise():
     spec = replace(SMALL, solid_angle_sr=3e-7)  # ratio 1.03: (r - 1) magnifies the noise
     cam = synth.CameraSpec(gain_e_per_dn=0.25, read_noise_dn=8.0, lit_level=0.05)
