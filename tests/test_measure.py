@@ -322,7 +322,7 @@ def test_edge_method_flags_disagreement_with_the_means_in_a_small_image():
     m = _measure(bad, "edge")
     assert abs(m.ratio / 5 - 1) > 0.05
     assert {"method_disagreement", "penumbra"} & set(m.flag_names)
-    good = _measure(synth.render_scene(spec), "edge")
+    good = _measure(synth.render_scene(spec, region_margin_px=0), "edge")  # just clear of it
     assert "method_disagreement" not in good.flag_names
 
 
