@@ -41,6 +41,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._stats import BlockIndex
+from ._stats import blocked_var as _blocked_var
+from ._stats import t_quantile as _t_quantile
 from .errors import RegionError
 
 __all__ = ["METHODS", "Flag", "ChannelRatio", "RatioMeasurement", "TileStats",
@@ -323,11 +326,6 @@ def _region_values(image, wm):
 
 
 # ================================================================= helpers
-from ._stats import BlockIndex  # noqa: E402
-from ._stats import blocked_var as _blocked_var  # noqa: E402
-from ._stats import t_quantile as _t_quantile  # noqa: E402
-
-
 def _mean_log_and_influence(sums, counts):
     """log of a region mean and each tile's influence on it."""
     S, N = sums.sum(), counts.sum()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 from .constants import TEXTBOOK_LUMINANCE_RATIO
@@ -227,6 +226,3 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
                          luminance_ratio_ci=luminance_ratio_ci, region_source=source, auto=found,
                          truth=truth, model=scene)
 
-
-def degrees_or_none(value):
-    return None if value is None else math.radians(value)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estimator import synth
-from estimator.decode import LinearImage, Metadata, load_linear
+from estimator.decode import LinearImage, Metadata
 from estimator.errors import NoSunSignalError, RegionError
 from estimator.measure import METHODS, measure_ratio
 from estimator.pipeline import measure_photo

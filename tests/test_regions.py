@@ -1,11 +1,9 @@
 """Region specs, rasterising, validation, and automatic lit/shadow finding."""
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
-from numpy.testing import assert_array_equal
 
 from estimator import synth
 from estimator.decode import from_array, load_linear

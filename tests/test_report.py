@@ -1,7 +1,6 @@
 """Report figures: contents through the Figure object, valid files, safe writes."""
 
 import io
-import os
 from pathlib import Path
 
 import pytest
