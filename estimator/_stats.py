@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["t_quantile", "cluster_var", "blocked_var", "BlockIndex", "MIN_BLOCKS"]
+__all__ = ["t_quantile", "cluster_var", "blocked_var", "blocked_var_rows", "BlockIndex",
+           "MIN_BLOCKS"]
 
 
 def t_quantile(confidence, dof):
@@ -78,4 +79,28 @@ def blocked_var(infl, centers, tile, index=None):
         v = cluster_var(np.bincount(key, weights=infl)[occupied])
         if v > best:
             best, units = v, g
+    return best, units
+
+
+def blocked_var_rows(infl_rows, index):
+    """:func:`blocked_var` for several influence rows (C, G) over the same tiles at once.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Variance and units of each row.
+    """
+    rows = np.atleast_2d(np.asarray(infl_rows, dtype=float))
+    C, G = rows.shape
+    g1 = G
+    best = g1 / (g1 - 1) * np.sum(rows**2, axis=1) if g1 >= 2 else np.full(C, np.inf)
+    units = np.full(C, G)
+    for key, occupied, g in index.levels:
+        K = occupied.size
+        flat = (key[None, :] + K * np.arange(C)[:, None]).ravel()
+        sums = np.bincount(flat, weights=rows.ravel(), minlength=C * K).reshape(C, K)[:, occupied]
+        v = g / (g - 1) * np.sum(sums**2, axis=1)
+        better = v > best
+        best = np.where(better, v, best)
+        units = np.where(better, g, units)
     return best, units

@@ -131,6 +131,7 @@ class LinearImage:
     _saturation_tile: np.ndarray | None = field(default=None, repr=False)
     _values: np.ndarray | None = field(default=None, repr=False)
     _saturated: np.ndarray | None = field(default=None, repr=False)
+    _max_count: int | None = field(default=None, repr=False)  # lets windows skip clip scans
 
     # ---------------------------------------------------------------- shape
     @property
@@ -368,7 +369,8 @@ def _load_raw(path, mode):
         names = tuple(_channel_names(desc, black.size))
         # the one unavoidable copy: LibRaw's buffer dies with the handle
         counts = counts_view.copy()
-        if int(counts.min()) >= int(sat_tile.min()):
+        lo, hi = int(counts.min()), int(counts.max())
+        if lo >= int(sat_tile.min()):
             raise DecodeError(f"{path}: every pixel is saturated (at the white level "
                               f"{white:g}); the photo is overexposed, use a shorter exposure")
 
@@ -377,7 +379,7 @@ def _load_raw(path, mode):
         if mode == "mosaic":
             return LinearImage(mode="mosaic", scale=1, cfa_pattern=pattern, _counts=counts,
                                _black_tile=black_tile, _range_tile=range_tile,
-                               _saturation_tile=sat_tile, **common)
+                               _saturation_tile=sat_tile, _max_count=hi, **common)
 
         params = dict(gamma=(1, 1), no_auto_bright=True, output_bps=16, user_wb=[1.0] * 4,
                       output_color=rawpy.ColorSpace.raw, adjust_maximum_thr=0.0, user_flip=0,

@@ -100,7 +100,7 @@ def tile_log_means(stats, min_fill=0.5, channel=None):
 
 
 #: Above this many tiles per region the fit merges tiles 2x2 (the surface is smooth).
-MAX_FIT_TILES = 3000
+MAX_FIT_TILES = 1500
 
 
 def coarsen(stats, tile):

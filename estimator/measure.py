@@ -43,6 +43,7 @@ import numpy as np
 
 from ._stats import BlockIndex
 from ._stats import blocked_var as _blocked_var
+from ._stats import blocked_var_rows
 from ._stats import t_quantile as _t_quantile
 from .errors import RegionError
 
@@ -192,7 +193,10 @@ def _fast_rect_sums(image, wm, tile, per_tile_saturation=False):
     half = tile // 2
     nty, ntx = -(-h // tile), -(-w // tile)
     sat_tile = image._saturation_tile
-    saturated = bool(win.max() >= sat_tile.min())
+    if image._max_count is not None and image._max_count < sat_tile.min():
+        saturated = False  # nothing in the frame clipped (known from the decode)
+    else:
+        saturated = bool(win.max() >= sat_tile.min())
 
     def cell_sums(arr, dtype):
         """(nty, 2, ntx, 2) sums per tile and CFA cell, without copying the window."""
@@ -211,7 +215,11 @@ def _fast_rect_sums(image, wm, tile, per_tile_saturation=False):
         rows = parts[0] if len(parts) == 1 else np.concatenate(parts)  # (nty, 2, w), small
         if ntx * tile > w:
             rows = np.pad(rows, ((0, 0), (0, 0), (0, ntx * tile - w)))
-        return rows.reshape(nty, 2, ntx, half, 2).sum(axis=3, dtype=dtype)
+        cols = rows.reshape(nty, 2, ntx, half, 2)
+        out = cols[:, :, :, 0, :].astype(dtype)
+        for i in range(1, half):  # a loop of adds is 3x faster than sum(axis=3) here
+            out += cols[:, :, :, i, :]
+        return out
 
     def parity_counts(length, n_tiles):
         # pixels of each parity (0, 1) in each tile along one axis
@@ -356,15 +364,17 @@ def _pair_var(il, cl, is_, cs, tile, index=None):
 
 def _method_mean(lit, shadow, tile):
     C = lit.sums.shape[0]
-    per = []
     index = (BlockIndex(lit.centers, tile), BlockIndex(shadow.centers, tile))
-    for c in range(C):
-        if lit.counts[c].sum() == 0 or shadow.counts[c].sum() == 0:
-            continue
-        ll, il, ml = _mean_log_and_influence(lit.sums[c], lit.counts[c])
-        ls, is_, ms = _mean_log_and_influence(shadow.sums[c], shadow.counts[c])
-        var, dof = _pair_var(il, lit.centers, is_, shadow.centers, tile, index)
-        per.append(dict(c=c, log=ll - ls, var=var, il=il, is_=is_, ml=ml, ms=ms, dof=dof))
+    chans = [c for c in range(C) if lit.counts[c].sum() > 0 and shadow.counts[c].sum() > 0]
+    parts = [(_mean_log_and_influence(lit.sums[c], lit.counts[c]),
+              _mean_log_and_influence(shadow.sums[c], shadow.counts[c])) for c in chans]
+    # all channels' blocked variances in one pass per blocking level
+    vl, gl = blocked_var_rows(np.array([p[0][1] for p in parts]), index[0])
+    vs, gs = blocked_var_rows(np.array([p[1][1] for p in parts]), index[1])
+    per = []
+    for k, (c, ((ll, il, ml), (ls_, is_, ms))) in enumerate(zip(chans, parts)):
+        per.append(dict(c=c, log=ll - ls_, var=float(vl[k] + vs[k]), il=il, is_=is_, ml=ml,
+                        ms=ms, dof=int(min(gl[k], gs[k])) - 1))
     w = _combine([p["log"] for p in per], [p["var"] for p in per])
     log_r = float(sum(wi * p["log"] for wi, p in zip(w, per)))
     zl = sum(wi * p["il"] for wi, p in zip(w, per))
@@ -571,8 +581,10 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
                               "nothing is left to measure: choose another region or photo")
     C = len(image.channel_names)
     n_pairs = None
-    from .illumination import fit_illumination
-    illum = fit_illumination(ls, ss, image.shape)
+    from .illumination import coarsen, fit_illumination
+    # the smooth-surface fit and the texture check need a few thousand tiles, not 40,000
+    (ls_c, tile_lc), (ss_c, tile_sc) = coarsen(ls, tile), coarsen(ss, tile)
+    illum = fit_illumination(ls_c, ss_c, image.shape)
     if method == "fit":
         if illum is None:
             raise RegionError("fit method: too few tiles to fit an illumination surface "
@@ -582,14 +594,19 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         for c in range(C):
             if ls.counts[c].sum() == 0 or ss.counts[c].sum() == 0:
                 continue
-            fc = fit_illumination(ls, ss, image.shape, surface=illum.surface, channel=c)
+            fc = fit_illumination(ls_c, ss_c, image.shape, surface=illum.surface, channel=c)
             if fc is None:
                 continue
             per.append(dict(c=c, log=fc.log_ratio, var=fc.log_ratio_se ** 2, dof=fc.dof,
                             ml=float(ls.sums[c].sum() / ls.counts[c].sum()),
                             ms=float(ss.sums[c].sum() / ss.counts[c].sum())))
     elif method == "mean":
-        log_r, var, dof, per = _method_mean(ls, ss, tile)
+        # sums are unchanged by merging tiles; the variance's smallest clusters become
+        # the merged tiles (still >= 1500 of them, so the blocked variance stays sharp)
+        if tile_lc == tile_sc:
+            log_r, var, dof, per = _method_mean(ls_c, ss_c, tile_lc)
+        else:
+            log_r, var, dof, per = _method_mean(ls, ss, tile)
     elif method == "median":
         log_r, var, dof, per = _method_median(image, lit, shadow, tile, C)
     else:
@@ -616,13 +633,14 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     lit_level = float(ls.sums.sum() / ls.counts.sum())
     shadow_level = float(ss.sums.sum() / ss.counts.sum())
     snr = shadow_level / ss.noise_sigma if ss.noise_sigma > 0 else float("inf")
-    tex_l, tex_s = _texture(ls, tile), _texture(ss, tile)
+    tex_l, tex_s = _texture(ls_c, tile), _texture(ss_c, tile)
     flags = _flags(image, ls, ss, lit, shadow, ratio, ci, per, snr, tex_l, tex_s,
                    sky_view_lit / sky_view_shadow, method, n_pairs, excluded_clipped)
     flags += _illumination_flags(illum, method, log_r, se)
     if method == "edge":
         # the edge pairs sit nearest the penumbra: check them against the region means
-        m_log, m_var, _, _ = _method_mean(ls, ss, tile)
+        m_log, m_var, _, _ = (_method_mean(ls_c, ss_c, tile_lc) if tile_lc == tile_sc
+                              else _method_mean(ls, ss, tile))
         gap = log_r - m_log
         if abs(gap) > max(3 * math.sqrt(var + m_var), 0.02):
             flags.append(Flag("method_disagreement",
