@@ -210,14 +210,17 @@ def _speed(folder, sizes, repeats, methods, out):
                         "decode half": []})
         from .decode import load_linear
         for _ in range(repeats):
-            timings["bare rawpy decode"].append(bare_decode(files["dng"]))
             prog.step(f"{mp:g} MP bare")
+            # the bare decode is timed right before every other timing, so machine
+            # noise at that moment hits both (and its median rests on many samples)
             for mode in ("mosaic", "rgb", "half"):
+                timings["bare rawpy decode"].append(bare_decode(files["dng"]))
                 t0 = time.perf_counter()
                 load_linear(files["dng"], mode)
                 timings[f"decode {mode}"].append(time.perf_counter() - t0)
                 prog.step(f"{mp:g} MP decode {mode}")
             for m in methods:
+                timings["bare rawpy decode"].append(bare_decode(files["dng"]))
                 timings[m.name].append(run_method(m, files, truth)[0])
                 prog.step(f"{mp:g} MP {m.name}")
         bare = float(np.median(timings["bare rawpy decode"]))
@@ -552,7 +555,7 @@ def run_bench(folder, *, quick=False, force=False, out=None, tiny=False):
             stab_rows = _stability(tmp, (240, 160), 1, methods, quick=True)
             mem = _peak_memory(tmp, 1.0)
         else:
-            speed_rows, gen = _speed(tmp, [1.0, 6.0, 24.0], 3, methods, out)
+            speed_rows, gen = _speed(tmp, [1.0, 6.0, 24.0], 5, methods, out)
             acc_rows = _accuracy(tmp, (640, 480), ["low", "medium", "high"], 6, methods)
             stab_rows = _stability(tmp, (480, 320), 2, methods, quick=False)
             mem = _peak_memory(tmp, 24.0)
