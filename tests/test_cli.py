@@ -191,3 +191,17 @@ def test_demo_json():
     code, out = run("demo", "--json")
     d = json.loads(out)
     assert d["truth"]["ratio"] == 5 and d["ratio"] == pytest.approx(5, rel=0.01)
+
+
+def test_bench_refuses_to_overwrite_from_the_cli(tmp_path):
+    (tmp_path / "summary.md").write_text("my notes")
+    code, out, err = run_process("bench", "--quick", "-o", str(tmp_path))
+    assert code == 2 and "--force" in err and "Traceback" not in err
+    assert (tmp_path / "summary.md").read_text() == "my notes"
+
+
+def test_help_lists_every_command():
+    code, out, _ = run_process("--help")
+    assert code == 0
+    for cmd in ("solve", "measure", "synth", "demo", "pitfall", "bench"):
+        assert cmd in out
