@@ -69,7 +69,8 @@ def _manual_baseline(dng, side, truth):
 
     from .model import choose_scene_model, solve
 
-    doc = json.load(open(side))
+    with open(side) as f:
+        doc = json.load(f)
     with rawpy.imread(dng) as raw:
         rgb = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16)
     lum = rgb.astype(np.float64).mean(axis=-1)

@@ -230,10 +230,6 @@ class LinearImage:
         reps = (-(-shape[0] // n), -(-shape[1] // m))
         return np.tile(tile, reps)[: shape[0], : shape[1]]
 
-    def frame_to_data(self, y, x):
-        """Map frame coordinates to data indices (integer division by :attr:`scale`)."""
-        return y // self.scale, x // self.scale
-
     def describe(self):
         """One line naming the file, format, mode and linearity."""
         lin = ("linear" if self.known_linear else

@@ -231,9 +231,8 @@ def _fast_rect_sums(image, wm, tile, per_tile_saturation=False):
     n = (ry[:, :, None, None] * rx[None, None, :, :]).astype(np.float64)
     n_sat = 0
     sat_by_tile = np.zeros(nty * ntx, np.int64)
-    sat_tile_w = image._tile(sat_tile, win.shape, y0, x0) if saturated else None
     if saturated:
-        satm = win >= sat_tile_w
+        satm = image._clipped(win, y0, x0)
         n_sat = int(np.count_nonzero(satm))
         sums -= cell_sums(np.where(satm, win, 0), np.uint64).astype(np.float64)
         sat_cells = cell_sums(satm.astype(np.uint8), np.uint32).astype(np.float64)
@@ -303,10 +302,15 @@ def _noise_sigma(image, wm, size=192):
     return float(1.4826 * mad / math.sqrt(2.0))
 
 
+def _raw_path_ok(image, wm, tile):
+    """True when a region's tile sums can be read straight from raw Bayer counts."""
+    return (image.is_mosaic and image._counts is not None and image.cfa_pattern.shape == (2, 2)
+            and wm.is_solid and tile % 2 == 0)
+
+
 def region_tile_stats_raw(image, wm, tile):
     """Per-channel (sums, counts) by tile, and saturated counts by tile, of a solid window."""
-    fast = (image.is_mosaic and image._counts is not None and image.cfa_pattern.shape == (2, 2)
-            and wm.is_solid and tile % 2 == 0)
+    fast = _raw_path_ok(image, wm, tile)
     sums, cnt, _, n_sat_tiles = (_fast_rect_sums if fast else _generic_sums)(
         image, wm, tile, per_tile_saturation=True)
     return sums, cnt, n_sat_tiles
@@ -314,8 +318,7 @@ def region_tile_stats_raw(image, wm, tile):
 
 def region_tile_stats(image, wm, tile=16):
     """Tile statistics of one region of a LinearImage (see :class:`TileStats`)."""
-    fast = (image.is_mosaic and image._counts is not None and image.cfa_pattern.shape == (2, 2)
-            and wm.is_solid and tile % 2 == 0 and "data" not in image.__dict__)
+    fast = _raw_path_ok(image, wm, tile) and "data" not in image.__dict__
     sums, cnt, centers, n_sat = (_fast_rect_sums if fast else _generic_sums)(image, wm, tile)
     keep = cnt.sum(axis=0) > 0
     return TileStats(sums=sums[:, keep], counts=cnt[:, keep], centers=centers[keep],
@@ -489,12 +492,11 @@ def _method_edge(lit, shadow, tile):
     pair_logs = pair_logs[:, valid]
     si = si[valid]
     # the effective number of independent pairs is that of distinct shadow tiles
-    n_eff = len(np.unique(si))
-    if n_eff < 5:
-        raise RegionError(f"edge method: only {n_eff} shadow tiles face the lit region across "
+    uniq, inv = np.unique(si, return_inverse=True)
+    if uniq.size < 5:
+        raise RegionError(f"edge method: only {uniq.size} shadow tiles face the lit region across "
                           "the edge; draw longer regions along the edge or use --method mean")
 
-    uniq, inv = np.unique(si, return_inverse=True)
     unit_centers = shadow.centers[uniq]
 
     def unit_means(x):
