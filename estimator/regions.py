@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .blockmap import (binary_opening_cross, distance_to, gaussian_nearest, largest_component,
+                       otsu_threshold)
 from .decode import read_mask
 from .errors import DecodeError, RegionError, SegmentationError
 from .tiles import TileStats, WindowMask, block_stats, check_disjoint, merge_grid, noise_sigma
@@ -512,10 +514,6 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     SegmentationError
         When the image has no clear lit/shadow structure.
     """
-    # lazy: only the region finder needs them (0.3 s to import)
-    from scipy import ndimage
-    from skimage import filters, measure, morphology
-
     period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
     h, w = image.shape
     block = period * max(1, int(math.ceil(math.sqrt(h * w / target_blocks) / period)))
@@ -525,29 +523,30 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     bsums, bcounts, bsat = block_stats(image, block)
     means, logv, positive, floor = _block_log_means(bsums, bcounts, bsat)
     sat = bsat > 0
-    smooth = filters.gaussian(logv, sigma=1.0, preserve_range=True)
+    smooth = gaussian_nearest(logv, sigma=1.0)
     usable = positive & ~sat
     vals = smooth[usable]
     if vals.size < 64 or np.ptp(vals) < 1e-6:
         raise SegmentationError("the image is uniform: no lit/shadow structure to find; "
                                 "give --lit and --shadow rectangles")
-    thr, sep = _otsu_split(vals, filters, min_separation, max_valley, min_fraction)
+    thr, sep = _otsu_split(vals, min_separation, max_valley, min_fraction)
 
     lit = (smooth > thr) & usable
     shadow = (smooth <= thr) & positive
     # clean-up: open, then keep the largest component of each class
-    fp = morphology.disk(1).astype(bool)
-    lit = _largest(ndimage.binary_opening(lit, fp), measure)
-    shadow = _largest(ndimage.binary_opening(shadow, fp), measure)
+    lit = largest_component(binary_opening_cross(lit))
+    shadow = largest_component(binary_opening_cross(shadow))
     if not lit.any() or not shadow.any():
         raise SegmentationError("the lit or the shadow class is only speckle: no clear "
                                 "lit/shadow structure")
-    d_to_shadow = ndimage.distance_transform_edt(~shadow)
-    d_to_lit = ndimage.distance_transform_edt(~lit)
-    if band_px is None:
-        band = _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit) + 2
+    reach = 40  # blocks: the widest edge transition measured
+    user_band = None if band_px is None else int(math.ceil(band_px / block)) + 1
+    limit = max(reach + 2, user_band or 0)  # distances beyond are only compared with the band
+    d_to_shadow, d_to_lit = distance_to(shadow, limit), distance_to(lit, limit)
+    if user_band is None:
+        band = _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit, reach) + 2
     else:
-        band = int(math.ceil(band_px / block)) + 1
+        band = user_band
     lit_final = lit & (d_to_shadow > band)
     shadow_core = shadow & (d_to_lit > band)
     noise_floor = shadow_core & (means <= max(floor, 0.0) + 1e-12)
@@ -588,9 +587,9 @@ def _block_log_means(bsums, bcounts, bsat):
     return means, logv, positive, floor
 
 
-def _otsu_split(vals, filters, min_separation, max_valley, min_fraction):
+def _otsu_split(vals, min_separation, max_valley, min_fraction):
     """Otsu threshold of log block values and the class separation; refuse unclear splits."""
-    thr = float(filters.threshold_otsu(vals))
+    thr = otsu_threshold(vals)
     lo, hi = vals[vals <= thr], vals[vals > thr]
     frac = min(lo.size, hi.size) / vals.size
     pooled = math.sqrt((lo.var() + hi.var()) / 2.0) if lo.size > 1 and hi.size > 1 else 0.0
@@ -630,15 +629,6 @@ def _transition_blocks(smooth, lit, shadow, d_to_shadow, d_to_lit, reach=40):
         idx = np.flatnonzero(run)
         width = max(width, int(idx[0]) + 1 if idx.size else reach)
     return width
-
-
-def _largest(mask, measure):
-    lab = measure.label(mask, connectivity=1)
-    if lab.max() == 0:
-        return mask
-    sizes = np.bincount(lab.ravel())
-    sizes[0] = 0
-    return lab == int(np.argmax(sizes))
 
 
 def _upsample(mask, block, shape):
