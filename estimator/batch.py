@@ -556,10 +556,6 @@ class TqdmProgress:
 
 
 # ------------------------------------------------------------------ command line
-#: One line for ``sunangle --help``.
-HELP = "measure many photos: resumable results, one combined estimate"
-
-
 def _workers(text):
     if not text.strip().isdigit() or not 1 <= int(text) <= 4096:
         raise argparse.ArgumentTypeError(f"--workers must be a whole number from 1 to 4096, "

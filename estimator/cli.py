@@ -22,24 +22,34 @@ import warnings
 
 import numpy as np
 
-from . import __version__, batch
+from . import __version__
 from ._io import check_output, interruptible, quiet_native_stderr, silence_stdout, strict_json
 from .bands import BANDS
-from .bench import bench_outputs, run_bench
-from .constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from .constants import (FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR,
+                        TEXTBOOK_LUMINANCE_RATIO)
 from .decode import RAW_EXTENSIONS, RAW_MODES
 from .errors import EstimatorError, Interrupted
 from .estimators import METHODS
 from .model import MODELS, SceneInputs, choose_scene_model, solve
 from .pipeline import VIGNETTING, measure_photo, pitfall_results, pitfall_summary
 from .regions import parse_rect
-from .report import FORMATS, measurement_figure, pitfall_figure, save_figure
-from .sample import sample_path
 from .sun import parse_utc_offset
 
 from .cli_args import (DEG, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, K_RANGE, K_TYPE,
                        VIEW, Parser, UsageError, choice, number, one_line)
-from .cli_synth import add_synth, cmd_synth
+
+#: The sub-commands and their one-line help. A command's own module (synth, batch,
+#: bench, the figures) is imported only when that command runs or its options are
+#: listed: ``sunangle measure`` does not pay for the others' imports.
+COMMANDS = {
+    "solve": "solid angle from a known lit/shadow ratio",
+    "measure": "measure a photo: ratio, solid angle, flags",
+    "synth": "write a synthetic scene with known truth",
+    "batch": "measure many photos: resumable results, one combined estimate",
+    "demo": "measure the bundled textbook sample and compare with truth",
+    "pitfall": "figure: the same scene measured on RAW and on JPEG",
+    "bench": "speed and accuracy of the methods (not a test)",
+}
 
 
 def _scene_args(sp):
@@ -63,8 +73,7 @@ def _scene_args(sp):
                     "explained under null_reasons)")
 
 
-def _add_measure(sub):
-    m = sub.add_parser("measure", help="measure a photo: ratio, solid angle, flags")
+def _add_measure(m):
     m.add_argument("photo", help="camera RAW, DNG, EXR or TIFF file (larger than "
                    "SUNANGLE_MAX_MEGAPIXELS, default 500 MP, refused from its header)")
     m.add_argument("--lit", action="append", metavar="x0,y0,x1,y1",
@@ -149,33 +158,50 @@ def _measure_options(m):
     _scene_args(m)
 
 
-def build_parser():
+def build_parser(command=None):
+    """The argument parser; with `command`, only that sub-command's options are added
+    (the others still appear in ``--help`` with their one-line help)."""
     p = Parser(prog="sunangle", description="Estimate the solid angle of the sun from a "
                 "linear (RAW) photo of a sunlit and a shadowed patch of one surface.")
     p.add_argument("--version", action="version", version=f"sunangle {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for name, text in COMMANDS.items():
+        sp = sub.add_parser(name, help=text)
+        if command in (None, name):
+            _ADD_OPTIONS[name](sp)
+    return p
 
-    s = sub.add_parser("solve", help="solid angle from a known lit/shadow ratio")
+
+def _add_solve(s):
     s.add_argument("--ratio", "-r", type=number("the ratio", 0, 1e7, lo_open=True),
                    required=True, help="lit/shadow ratio")
     s.add_argument("--ratio-ci", type=number("a ratio bound", 0, 1e7, lo_open=True), nargs=2,
                    metavar=("LO", "HI"), help="interval of the ratio to propagate (must hold it)")
     _scene_args(s)
 
-    _add_measure(sub)
-    add_synth(sub)
-    _measure_options(batch.add_arguments(sub.add_parser("batch", help=batch.HELP)))
 
-    d = sub.add_parser("demo", help="measure the bundled textbook sample and compare with truth")
+def _add_synth(y):
+    from .cli_synth import add_synth_arguments  # synth's options need synth's tables
+    add_synth_arguments(y)
+
+
+def _add_batch(b):
+    from .batch import add_arguments
+    _measure_options(add_arguments(b))
+
+
+def _add_demo(d):
     d.add_argument("--json", action="store_true", help="print one strict JSON object")
     d.add_argument("--report", metavar="FILE", help="also write the report figure (png, pdf, svg)")
     d.add_argument("--force", action="store_true", help="overwrite the report file")
 
-    f = sub.add_parser("pitfall", help="figure: the same scene measured on RAW and on JPEG")
+
+def _add_pitfall(f):
     f.add_argument("-o", "--output", required=True, help="figure file (png, pdf, svg)")
     f.add_argument("--force", action="store_true", help="overwrite the figure file")
 
-    b = sub.add_parser("bench", help="speed and accuracy of the methods (not a test)")
+
+def _add_bench(b):
     g = b.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="small configuration, under a minute")
     g.add_argument("--tiny", action="store_true",
@@ -184,7 +210,11 @@ def build_parser():
                    help="folder for the tables, charts and summary, written all together or "
                    "not at all (default: bench_out)")
     b.add_argument("--force", action="store_true", help="overwrite the files in that folder")
-    return p
+
+
+_ADD_OPTIONS = {"solve": _add_solve, "measure": _add_measure, "synth": _add_synth,
+                "batch": _add_batch, "demo": _add_demo, "pitfall": _add_pitfall,
+                "bench": _add_bench}
 
 
 # ------------------------------------------------------------------ checks
@@ -239,7 +269,7 @@ def _check_measure_args(args):
         raise UsageError(f"{flag} applies to TIFF/PNG/JPEG files; a camera RAW is linear, "
                          "drop it")
     if args.report:
-        check_output([args.report], args.force, FORMATS, "the report")
+        check_output([args.report], args.force, FIGURE_FORMATS, "the report")
 
 
 # --------------------------------------------------------------- printing
@@ -379,6 +409,7 @@ def cmd_measure(args, out):
 
 def _finish_measurement(res, args, out):
     if args.report:
+        from .report import measurement_figure, save_figure  # matplotlib only for figures
         save_figure(measurement_figure(res), args.report, force=args.force)
     if args.json:
         d = res.to_dict()
@@ -395,7 +426,8 @@ def cmd_demo(args, out):
     if args.force and not args.report:
         raise UsageError("--force has an effect only with --report")
     if args.report:
-        check_output([args.report], args.force, FORMATS, "the report")
+        check_output([args.report], args.force, FIGURE_FORMATS, "the report")
+    from .sample import sample_path
     photo = sample_path("textbook.dng")
     res = measure_photo(photo, regions_file=sample_path("textbook.json"))
     if not args.json:
@@ -413,7 +445,8 @@ def cmd_demo(args, out):
 
 
 def cmd_pitfall(args, out):
-    check_output([args.output], args.force, FORMATS, "the figure")
+    check_output([args.output], args.force, FIGURE_FORMATS, "the figure")
+    from .report import pitfall_figure, save_figure
     results = pitfall_results()
     save_figure(pitfall_figure(*results), args.output, force=args.force)
     print(pitfall_summary(*results), file=out)
@@ -422,6 +455,7 @@ def cmd_pitfall(args, out):
 
 
 def cmd_bench(args, out):
+    from .bench import bench_outputs, run_bench
     check_output(bench_outputs(args.output_dir), args.force, new_folder=True)
     run_bench(args.output_dir, quick=args.quick, tiny=args.tiny, force=args.force, out=out)
     return 0
@@ -430,7 +464,13 @@ def cmd_bench(args, out):
 def cmd_batch(args, out):
     _check_measure_args(args)
     args.penumbra = _penumbra_args(args)
+    from . import batch
     return batch.cmd_batch(args, out, scene_inputs(args))
+
+
+def cmd_synth(args, out):
+    from . import cli_synth
+    return cli_synth.cmd_synth(args, out)
 
 
 HANDLERS = {"solve": cmd_solve, "measure": cmd_measure, "synth": cmd_synth, "demo": cmd_demo,
@@ -461,7 +501,8 @@ def main(argv=None, out=None):
     out = out or sys.stdout
     command = "sunangle"
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else list(argv)
+        args = build_parser(argv[0] if argv and argv[0] in COMMANDS else None).parse_args(argv)
         if not args.command:
             build_parser().print_help(out)
             return EXIT_BAD_INPUT

@@ -16,14 +16,14 @@ from .cli_args import DEG, K_TYPE, VIEW, UsageError, choice, size_type, integer,
 from .radiometry import cap_half_angle, sun_solid_angle
 from .sun import parse_utc_offset, sun_position
 
-__all__ = ["add_synth", "synth_specs", "cmd_synth", "MAX_MEGAPIXELS"]
+__all__ = ["add_synth_arguments", "synth_specs", "cmd_synth", "MAX_MEGAPIXELS"]
 
 #: Largest synthetic image [megapixels] (synth's own limit: about 20 bytes per pixel to render).
 MAX_MEGAPIXELS = synth.MAX_SYNTH_PIXELS / 1e6
 
 
-def add_synth(sub):
-    y = sub.add_parser("synth", help="write a synthetic scene with known truth")
+def add_synth_arguments(y):
+    """The options of ``sunangle synth`` on its sub-parser `y`."""
     y.add_argument("-o", "--output", required=True,
                    help="image file: .dng, .exr, .tif, or .jpg/.png (display encoded); the "
                    "truth goes beside it as <stem>.json")

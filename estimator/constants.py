@@ -13,3 +13,6 @@ SUN_ANGULAR_DIAMETER_RAD = 2.0 * math.asin(695_700.0 / 149_597_870.7)
 #: Solid angle of the mean sun, 2*pi*(1 - cos(alpha)) = 6.79e-5. [sr]
 SUN_SOLID_ANGLE_SR = 2.0 * math.pi * (1.0 - math.cos(SUN_ANGULAR_DIAMETER_RAD / 2.0))
 
+
+#: Figure files the tool writes (matplotlib's vector and raster formats).
+FIGURE_FORMATS = (".png", ".pdf", ".svg")

@@ -14,7 +14,8 @@ import textwrap
 import numpy as np
 
 from ._io import atomic_path
-from .constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from .constants import (FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR,
+                        TEXTBOOK_LUMINANCE_RATIO)
 from .errors import EstimatorError
 from .penumbra import edge_profile
 
@@ -32,7 +33,7 @@ COLORS = {
     "sun": "#000000",
     "textbook": "#56B4E9",   # sky blue
 }
-FORMATS = (".png", ".pdf", ".svg")
+FORMATS = FIGURE_FORMATS
 
 
 def pyplot():

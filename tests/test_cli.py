@@ -372,8 +372,8 @@ def test_report_extension_refused_before_decoding(tmp_path, monkeypatch):
 
 
 def test_bench_output_folder_checked_at_once(tmp_path, monkeypatch):
-    import estimator.cli as cli
-    monkeypatch.setattr(cli, "run_bench", lambda *a, **k: pytest.fail("bench ran"))
+    import estimator.bench as bench
+    monkeypatch.setattr(bench, "run_bench", lambda *a, **k: pytest.fail("bench ran"))
     (tmp_path / "file").write_text("")
     assert run("bench", "--quick", "-o", str(tmp_path / "file" / "out"))[0] == 2
     assert run("bench", "--quick", "-o", str(tmp_path / "no" / "such" / "out"))[0] == 2

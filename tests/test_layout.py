@@ -71,11 +71,14 @@ def test_no_import_cycles_counting_function_level_imports():
 
 
 def test_function_level_imports_are_only_lazy_heavy_libraries():
+    """Only heavy or optional libraries, and in cli the sub-commands' own modules."""
     _, nested = _graph()
     bad = []
     for module, fn, node in nested:
         if isinstance(node, ast.ImportFrom) and node.level:
-            bad.append(f"{module}.{fn}: from .{node.module or ''} import ...")
+            # the command line loads a sub-command's module only when that command runs
+            if module != "cli":
+                bad.append(f"{module}.{fn}: from .{node.module or ''} import ...")
             continue
         names = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
         bad += [f"{module}.{fn}: import {n}" for n in names if n.split(".")[0] not in LAZY_OK]
@@ -133,3 +136,27 @@ def test_help_lists_every_registered_method(capsys, monkeypatch):
     text = capsys.readouterr().out
     assert "toy_method" in text and "a toy for the test" in text
     assert all(name in text for name in estimators.METHODS)
+
+
+# a measure process must not pay for what it does not use (issue 13: imports were 4.5x)
+_NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estimator.bench",
+                    "estimator.synth", "estimator.report", "pvlib", "colour")  # rawpy loads multiprocessing
+
+
+@pytest.mark.parametrize("regions", [["--regions", "textbook.json"], ["--auto"]],
+                         ids=["rectangles", "auto"])
+def test_a_measure_process_imports_only_what_measuring_needs(regions):
+    import subprocess
+    import sys
+    sample = Path(__file__).resolve().parents[1] / "sample_data"
+    code = ("import io, sys; from estimator.cli import main; "
+            f"code = main(['measure', 'textbook.dng', *{regions!r}, '--json'], out=io.StringIO()); "
+            "print(code, ' '.join(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=sample, check=True, timeout=120).stdout.split()
+    assert out[0] == "0"
+    loaded = set(out[1:])
+    heavy = sorted(m for m in loaded if m.split(".")[0] in _NOT_FOR_MEASURE
+                   or any(m == h or m.startswith(h + ".") for h in _NOT_FOR_MEASURE))
+    assert not heavy, heavy
+    assert "estimator.pipeline" in loaded  # the check itself sees the package's modules
