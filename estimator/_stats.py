@@ -6,12 +6,32 @@ import numpy as np
 
 from .distributions import t_ppf
 
-__all__ = ["t_quantile", "cluster_var", "blocked_var", "blocked_var_rows", "BlockIndex",
+__all__ = ["median", "t_quantile", "cluster_var", "blocked_var", "blocked_var_rows", "BlockIndex",
            "MIN_BLOCKS", "MAD_TO_SD", "nearest_distance", "grid_boundary", "nearest_within"]
 
 #: Median absolute deviation -> standard deviation for normal data: 1 / Phi^-1(3/4)
 #: (F. R. Hampel, J. Amer. Statist. Assoc. 69, 383 (1974), doi:10.1080/01621459.1974.10482962).
 MAD_TO_SD = 1.4826
+
+
+def median(values):
+    """``np.median`` of an array (flattened), the same number, NaN if any value is NaN.
+
+    numpy's median loads ``numpy.ma`` on first use (10 ms of a measurement's
+    ~100); this partitions exactly as it does and averages the middle pair with
+    ``np.mean``, so the result (and its type) is identical.
+    """
+    a = np.asarray(values).ravel()
+    n = a.size
+    if n == 0:
+        return np.float64("nan")
+    k = n // 2
+    kth = [k - 1, k] if n % 2 == 0 else [k]
+    nan_aware = np.issubdtype(a.dtype, np.inexact)
+    part = np.partition(a, kth + [n - 1] if nan_aware else kth)
+    if nan_aware and np.isnan(part[-1]):
+        return a.dtype.type("nan")
+    return np.mean(part[k - 1 if n % 2 == 0 else k:k + 1])
 
 
 def t_quantile(confidence, dof):

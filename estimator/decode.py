@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from .errors import DecodeError, NonLinearInputError, UnsupportedFormatError
-from ._stats import MAD_TO_SD
+from ._stats import MAD_TO_SD, median
 from .bands import Band, rgb_weights
 from .exif import read_metadata as read_exif
 from .image import LinearImage, Linearity, Metadata
@@ -529,7 +529,7 @@ def _impossibly_negative(values, excluded):
     d = (v[:, 1:] - v[:, :-1])[ok[:, 1:] & ok[:, :-1]]
     if d.size < 16:
         return np.zeros(values.shape, bool)
-    sigma = MAD_TO_SD * float(np.median(np.abs(d - np.median(d)))) / math.sqrt(2.0)
+    sigma = MAD_TO_SD * float(median(np.abs(d - median(d)))) / math.sqrt(2.0)
     return values < -NEGATIVE_SIGMAS * max(sigma, 1e-12)
 
 

@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from ._stats import BlockIndex, blocked_var, blocked_var_rows, nearest_within
+from ._stats import BlockIndex, blocked_var, blocked_var_rows, median, nearest_within
 from .errors import RegionError
 from .illumination import fit_illumination
 from .tiles import region_values
@@ -235,7 +235,7 @@ def _grouped_median(values, step):
     n = values.size
     m0 = float(np.partition(values, n // 2)[n // 2])
     if not step:
-        return float(np.median(values))
+        return float(median(values))
     below = np.count_nonzero(values < m0 - step / 2)
     at = np.count_nonzero(np.abs(values - m0) <= step / 2)
     return m0 - step / 2 + (n / 2 - below) / max(at, 1) * step

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._stats import MAD_TO_SD
+from ._stats import MAD_TO_SD, median
 from .errors import RegionError
 
 __all__ = ["WindowMask", "TileStats", "check_disjoint", "window_tile_sums", "region_tile_stats",
@@ -191,7 +191,7 @@ def noise_sigma(image, wm, size=192):
         cy, cx = wm.mask.shape[0] // 2, wm.mask.shape[1] // 2
     else:  # the median row and column of the region (cheap on large masks)
         rows, cols = np.flatnonzero(wm.mask.any(axis=1)), np.flatnonzero(wm.mask.any(axis=0))
-        cy, cx = int(np.median(rows)), int(np.median(cols))
+        cy, cx = int(median(rows)), int(median(cols))
     y0, x0 = max(0, cy - size // 2), max(0, cx - size // 2)
     y1, x1 = min(wm.mask.shape[0], y0 + size), min(wm.mask.shape[1], x0 + size)
     vals, sat, _ = image.window(wm.y0 + y0, wm.y0 + y1, wm.x0 + x0, wm.x0 + x1)
@@ -204,7 +204,7 @@ def noise_sigma(image, wm, size=192):
     d = (vals[:, lag:] - vals[:, :-lag])[both]
     if d.size < 16:
         return float("nan")
-    mad = np.median(np.abs(d - np.median(d)))
+    mad = median(np.abs(d - median(d)))
     return float(MAD_TO_SD * mad / math.sqrt(2.0))  # a difference has twice the variance
 
 
@@ -283,9 +283,9 @@ def texture(stats):
     if rel.size < 4:
         return 0.0
     lr = np.log(rel)
-    s = MAD_TO_SD * float(np.median(np.abs(lr - np.median(lr))))
+    s = MAD_TO_SD * float(median(np.abs(lr - median(lr))))
     level = stats.level
-    noise = (stats.noise_sigma / level) ** 2 / float(np.median(n[full])) if level > 0 else 0.0
+    noise = (stats.noise_sigma / level) ** 2 / float(median(n[full])) if level > 0 else 0.0
     return math.sqrt(max(s * s - noise, 0.0))
 
 

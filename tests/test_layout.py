@@ -143,9 +143,9 @@ _NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estima
                     "estimator.synth", "estimator.report", "pvlib", "colour")  # rawpy loads multiprocessing
 
 
-@pytest.mark.parametrize("regions", [["--regions", "textbook.json"], ["--auto"]],
-                         ids=["rectangles", "auto"])
-def test_a_measure_process_imports_only_what_measuring_needs(regions):
+@pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma",)),
+                                               (["--auto"], ())], ids=["rectangles", "auto"])
+def test_a_measure_process_imports_only_what_measuring_needs(regions, also_not):
     import subprocess
     import sys
     sample = Path(__file__).resolve().parents[1] / "sample_data"
@@ -156,7 +156,7 @@ def test_a_measure_process_imports_only_what_measuring_needs(regions):
                          cwd=sample, check=True, timeout=120).stdout.split()
     assert out[0] == "0"
     loaded = set(out[1:])
-    heavy = sorted(m for m in loaded if m.split(".")[0] in _NOT_FOR_MEASURE
-                   or any(m == h or m.startswith(h + ".") for h in _NOT_FOR_MEASURE))
+    unwanted = _NOT_FOR_MEASURE + also_not  # numpy's median loads numpy.ma: 10 ms
+    heavy = sorted(m for m in loaded if any(m == h or m.startswith(h + ".") for h in unwanted))
     assert not heavy, heavy
     assert "estimator.pipeline" in loaded  # the check itself sees the package's modules
