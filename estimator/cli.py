@@ -49,6 +49,7 @@ COMMANDS = {
     "demo": "measure the bundled textbook sample and compare with truth",
     "pitfall": "figure: the same scene measured on RAW and on JPEG",
     "bench": "speed and accuracy of the methods (not a test)",
+    "pick": "draw the lit and shadow regions on the photo in a window, with a live answer",
 }
 
 
@@ -212,9 +213,14 @@ def _add_bench(b):
     b.add_argument("--force", action="store_true", help="overwrite the files in that folder")
 
 
+def _add_pick(p):
+    from .cli_pick import add_pick_arguments  # the window's modules load only for pick
+    add_pick_arguments(p, _measure_options)
+
+
 _ADD_OPTIONS = {"solve": _add_solve, "measure": _add_measure, "synth": _add_synth,
                 "batch": _add_batch, "demo": _add_demo, "pitfall": _add_pitfall,
-                "bench": _add_bench}
+                "bench": _add_bench, "pick": _add_pick}
 
 
 # ------------------------------------------------------------------ checks
@@ -473,8 +479,13 @@ def cmd_synth(args, out):
     return cli_synth.cmd_synth(args, out)
 
 
+def cmd_pick(args, out):
+    from . import cli_pick
+    return cli_pick.cmd_pick(args, out, _check_measure_args, scene_inputs, _penumbra_args)
+
+
 HANDLERS = {"solve": cmd_solve, "measure": cmd_measure, "synth": cmd_synth, "demo": cmd_demo,
-            "pitfall": cmd_pitfall, "bench": cmd_bench, "batch": cmd_batch}
+            "pitfall": cmd_pitfall, "bench": cmd_bench, "batch": cmd_batch, "pick": cmd_pick}
 
 
 # ------------------------------------------------------------------- main
