@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
+import struct
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from .bands import Band, rgb_weights
 from .exif import read_metadata as read_exif
 from .image import LinearImage, Linearity, Metadata
 from .spectral import interpolate_color_matrix, light_source_cct_k
+from .tiff_tags import read_tiff_tags
 
 __all__ = ["load_linear", "read_mask", "RAW_MODES", "RAW_EXTENSIONS", "OIIO_EXTENSIONS"]
 
@@ -362,17 +364,11 @@ def _tiff_metadata(path):
     tags of TIFF-based RAW files (DNG, NEF, CR2, ARW, KDC, ...). Any failure
     means "no metadata", never an error.
     """
-    try:
-        import tifffile  # lazy: metadata only
-
-        with tifffile.TiffFile(path) as tif:
-            tags = {}
-            for page in tif.pages[:1]:
-                tags = {t.name: t.value for t in page.tags.values()}
-            exif = tags.get("ExifTag") or {}
-            gps = tags.get("GPSTag") or {}
-    except Exception:  # noqa: BLE001 - metadata is optional, any parser failure means none
+    tags = _first_ifd_tags(path)
+    if tags is None:
         return {}
+    exif = tags.get("ExifTag") or {}
+    gps = tags.get("GPSTag") or {}
     if isinstance(exif, dict):
         tags = {**exif, **tags}
     out = {}
@@ -412,6 +408,27 @@ def _tiff_metadata(path):
         except (TypeError, ValueError, ZeroDivisionError, IndexError):
             pass
     return {k: v for k, v in out.items() if v is not None}
+
+
+def _first_ifd_tags(path):
+    """The first IFD's tags by name, None when the file has no readable TIFF structure.
+
+    estimator.tiff_tags reads classic TIFF in well under a millisecond; tifffile
+    (15 ms to import) reads what that does not, as it did before.
+    """
+    try:
+        return read_tiff_tags(path)
+    except (OSError, ValueError, struct.error):
+        pass
+    try:
+        import tifffile  # lazy: BigTIFF, unusual headers or a structure tiff_tags refused
+
+        with tifffile.TiffFile(path) as tif:
+            for page in tif.pages[:1]:
+                return {t.name: t.value for t in page.tags.values()}
+        return {}
+    except Exception:  # noqa: BLE001 - metadata is optional, any parser failure means none
+        return None
 
 
 def _dms(values):

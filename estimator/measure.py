@@ -10,7 +10,7 @@ degrees of freedom on the log ratio.
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
+import threading
 from dataclasses import dataclass
 
 from . import estimators
@@ -124,11 +124,27 @@ class RatioMeasurement:
 
 
 def region_stats(image, lit, shadow, tile):
-    """Tile statistics of the lit and shadow regions (two threads: numpy releases the GIL)."""
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        lit_future = pool.submit(region_tile_stats, image, lit, tile)
+    """Tile statistics of the lit and shadow regions (two threads: numpy releases the GIL).
+
+    A plain thread, not concurrent.futures: its import costs 7 ms of a measurement.
+    """
+    done = {}
+
+    def lit_stats():
+        try:
+            done["lit"] = region_tile_stats(image, lit, tile)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            done["error"] = exc
+
+    worker = threading.Thread(target=lit_stats, name="lit-region", daemon=True)
+    worker.start()
+    try:
         shadow_stats = region_tile_stats(image, shadow, tile)
-        return lit_future.result(), shadow_stats
+    finally:
+        worker.join()
+    if "error" in done:
+        raise done["error"]
+    return done["lit"], shadow_stats
 
 
 def _interval(log_r, var, dof, confidence):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from importlib import resources
 
 from .errors import DecodeError
 
@@ -12,9 +11,10 @@ __all__ = ["sample_path", "sample_dir"]
 
 def sample_dir():
     """Folder of the bundled samples: inside the installed package, else the checkout's."""
-    installed = resources.files("estimator") / "sample_data"
-    if installed.is_dir():
-        return str(installed)
+    # a path, not importlib.resources (8 ms to import): the wheel installs a real folder
+    installed = os.path.join(os.path.dirname(os.path.abspath(__file__)), "sample_data")
+    if os.path.isdir(installed):
+        return installed
     checkout = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                             "sample_data")
     return checkout

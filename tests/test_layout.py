@@ -143,7 +143,7 @@ _NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estima
                     "estimator.synth", "estimator.report", "pvlib", "colour")  # rawpy loads multiprocessing
 
 
-@pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma",)),
+@pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma", "tifffile")),
                                                (["--auto"], ())], ids=["rectangles", "auto"])
 def test_a_measure_process_imports_only_what_measuring_needs(regions, also_not):
     import subprocess
@@ -156,7 +156,7 @@ def test_a_measure_process_imports_only_what_measuring_needs(regions, also_not):
                          cwd=sample, check=True, timeout=120).stdout.split()
     assert out[0] == "0"
     loaded = set(out[1:])
-    unwanted = _NOT_FOR_MEASURE + also_not  # numpy's median loads numpy.ma: 10 ms
+    unwanted = _NOT_FOR_MEASURE + also_not  # numpy.ma: numpy's median; tifffile: 15 ms
     heavy = sorted(m for m in loaded if any(m == h or m.startswith(h + ".") for h in unwanted))
     assert not heavy, heavy
     assert "estimator.pipeline" in loaded  # the check itself sees the package's modules
