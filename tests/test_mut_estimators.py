@@ -1,0 +1,1 @@
+"""Gaps in the tests of estimator/estimators.py that mutation testing found (docs/mutation.md)."""
