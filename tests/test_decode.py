@@ -255,3 +255,28 @@ def test_real_raw_modes_agree():
     assert math.isfinite(ratios["mosaic"]) and abs(math.log(ratios["mosaic"])) > 0.05
     assert ratios["rgb"] == pytest.approx(ratios["mosaic"], rel=0.01)
     assert ratios["half"] == pytest.approx(ratios["mosaic"], rel=0.01)
+
+
+def test_rgb_preview_block_means_equal_a_plain_float_mean():
+    from estimator.decode import _rgb_preview
+    rng = np.random.default_rng(5)
+    for rgb in (rng.integers(0, 65536, (67, 45, 3)).astype(np.uint16),
+                rng.random((40, 56, 3)).astype(np.float32)):
+        h, w = rgb.shape[0] // 8, rgb.shape[1] // 8
+        ref = (rgb[:h * 8, :w * 8].astype(np.float64).reshape(h, 8, w, 8, 3).mean(axis=(1, 3))
+               * (1 / 65535)).astype(np.float32)
+        assert np.array_equal(_rgb_preview(rgb, 1 / 65535), ref)
+
+
+def test_weighted_channel_sum_in_row_blocks_is_the_whole_array_expression():
+    from estimator.decode import _weighted_sum
+    rng = np.random.default_rng(6)
+    rgb = rng.integers(0, 65536, (37, 29, 3)).astype(np.uint16)  # 37 rows: a partial block
+    weights = [(0, np.float32(0.31)), (1, np.float32(0.83)), (2, np.float32(-0.14))]
+    rgb32 = rgb.astype(np.float32)
+    scale = np.float32(1 / 65535)
+    ref = (weights[0][1] * rgb32[..., 0] + weights[1][1] * rgb32[..., 1]
+           + weights[2][1] * rgb32[..., 2]) * scale
+    got = _weighted_sum(rgb, weights, scale)
+    assert got.dtype == np.float32 and np.array_equal(got, ref)
+    assert np.array_equal(_weighted_sum(rgb, weights[1:2], scale), weights[1][1] * rgb32[..., 1] * scale)
