@@ -405,8 +405,9 @@ def to_window_mask(regions, frame_shape, scale=1, name="region"):
     x1, y1 = x1 + (-x1) % scale, y1 + (-y1) % scale
     x1, y1 = min(x1, frame_shape[1]), min(y1, frame_shape[0])
     shape = (y1 - y0, x1 - x0)
-    if len(regions) == 1 and isinstance(regions[0], Rect) and scale == 1:
-        return WindowMask.rectangle(y0, y1, x0, x1)  # no mask to build or scan
+    if len(regions) == 1 and isinstance(regions[0], Rect) and (
+            scale == 1 or not (boxes[0] % scale).any()):  # a rectangle on the data grid
+        return WindowMask.rectangle(y0 // scale, y1 // scale, x0 // scale, x1 // scale)
     if (area := sum(int((b[2] - b[0]) * (b[3] - b[1])) for r, b in zip(regions, boxes)
                     if isinstance(r, Polygon))) > MAX_POLYGON_PIXELS:
         raise RegionError(f"{name} polygons cover {area} px of bounding boxes, at most "
@@ -416,7 +417,11 @@ def to_window_mask(regions, frame_shape, scale=1, name="region"):
         _paint(r, mask, y0, x0)
     if scale > 1:
         hh, ww = shape[0] // scale, shape[1] // scale
-        mask = mask[: hh * scale, : ww * scale].reshape(hh, scale, ww, scale).all(axis=(1, 3))
+        # a data pixel is in when all its frame pixels are: an AND of strided views (a
+        # reduction over two short axes is 10x slower)
+        full = mask[: hh * scale, : ww * scale]
+        mask = np.logical_and.reduce([full[i::scale, j::scale]
+                                      for i in range(scale) for j in range(scale)])
     wm = WindowMask(y0 // scale, y0 // scale + mask.shape[0], x0 // scale,
                     x0 // scale + mask.shape[1], mask)
     if wm.count == 0:

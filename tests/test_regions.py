@@ -387,3 +387,24 @@ def test_any_json_document_parses_or_raises_region_error(tmp_path_factory, doc):
 @given(st.binary(max_size=200) | st.text(max_size=200).map(str.encode))
 def test_any_bytes_parse_or_raise_region_error(tmp_path_factory, data):
     _parse_or_region_error(data, tmp_path_factory.getbasetemp())
+
+
+def test_half_size_windows_keep_the_data_pixels_wholly_inside():
+    """scale 2: a data pixel is in when its 2x2 frame pixels all are (checked by brute force)."""
+    from estimator.regions import Polygon, Rect, to_window_mask
+    frame = (40, 60)
+    cases = [[Rect(4, 6, 20, 30)], [Rect(5, 7, 21, 30)], [Rect(4, 6, 20, 30), Rect(30, 2, 50, 12)],
+             [Polygon([(3.0, 3.0), (40.0, 5.0), (20.0, 33.0)])]]
+    for regions in cases:
+        full = np.zeros(frame, bool)
+        for r in regions:
+            x0, y0, x1, y1 = (int(round(v)) for v in r.bbox())
+            if isinstance(r, Rect):
+                full[y0:y1, x0:x1] = True
+        if isinstance(regions[0], Polygon):
+            full = to_window_mask(regions, frame, 1).full(frame)
+        want = full.reshape(20, 2, 30, 2).all(axis=(1, 3))
+        got = to_window_mask(regions, frame, 2).full((20, 30))
+        assert np.array_equal(got, want), regions
+    solid = to_window_mask([Rect(4, 6, 20, 30)], frame, 2)
+    assert solid.is_solid and (solid.y0, solid.y1, solid.x0, solid.x1) == (3, 15, 2, 10)
