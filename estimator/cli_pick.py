@@ -20,6 +20,14 @@ __all__ = ["add_pick_arguments", "cmd_pick", "show_window"]
 def add_pick_arguments(p, measure_options):
     """The options of ``sunangle pick`` on its sub-parser `p`; `measure_options` adds the
     options ``measure`` takes."""
+    p.description = (
+        "Draw the lit and shadow regions on the photo (shown upright) in a matplotlib window, "
+        "starting from the --auto suggestion; the panel shows the ratio, its interval, the "
+        "solid angle and the flags after every change. Keys: l/s draw lit/shadow, p "
+        "rectangles <-> polygons (click the vertices, close on the first one or with Enter), "
+        "click selects, drag from inside a region moves it, d/Delete deletes, u/ctrl+z "
+        "undoes, c marks clipped pixels, w writes the regions file, h shows the whole photo, "
+        "q quits. The file holds sensor coordinates: measure --regions reads it.")
     p.add_argument("photo", help="camera RAW, DNG, EXR or TIFF file")
     p.add_argument("-o", "--output", metavar="REGIONS.json",
                    help="regions file to write with w (default: the photo's name with "

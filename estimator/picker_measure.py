@@ -137,8 +137,10 @@ class PhotoSession:
         step = found.block * self.image.scale  # frame px per label block
         h, w = self.image.frame_shape
         out = []
-        for label in (2, 1):  # lit, shadow (AutoRegions.LABELS)
-            r0, c0, r1, c1 = largest_rectangle(found.labels == label)
+        # AutoRegions.LABELS: 2 lit; 1 shadow, with its darkest blocks (5, the "noise floor",
+        # the lowest 0.1% of all blocks) that would otherwise pierce it with holes
+        for labels in ((2,), (1, 5)):
+            r0, c0, r1, c1 = largest_rectangle(np.isin(found.labels, labels))
             out.append(Rect(c0 * step, r0 * step, min(c1 * step, w), min(r1 * step, h)))
         return tuple(out)
 
@@ -154,8 +156,17 @@ class PhotoSession:
             clipped = n_clip.reshape(nty, ntx) > 0
         else:
             tile = max(1, math.ceil(max(h, w) / max_px))
-            nty, ntx = max(1, h // tile), max(1, w // tile)
-            rgb, clipped = _binned_values(img, tile, nty, ntx)
+            prev = img.rgb_preview
+            if prev is not None and prev.size and (img.preview_block <= tile
+                                                   or max(prev.shape[:2]) >= 400):
+                tile = img.preview_block  # the decoder's colour block means, as they are
+                (nty, ntx), rgb = prev.shape[:2], prev
+            else:  # grey block means of the values
+                nty, ntx = max(1, h // tile), max(1, w // tile)
+                vals = img.data[: nty * tile, : ntx * tile].reshape(nty, tile, ntx, tile)
+                rgb = np.repeat(np.nanmean(vals, axis=(1, 3))[..., None], 3, axis=2)
+            sat = img.saturated[: nty * tile, : ntx * tile]
+            clipped = sat.reshape(nty, tile, ntx, tile).any(axis=(1, 3))
         s = img.scale * tile
         return Preview(rgb.astype(np.float32), clipped, (0, ntx * s, 0, nty * s))
 
@@ -185,22 +196,6 @@ def _cfa_rgb(sums, counts, names):
         # a tile whose pixels all clipped has no mean: it is at least the white level
         out[:, k] = np.where(n > 0, sums[idx].sum(axis=0) / np.maximum(n, 1), 1.0)
     return out
-
-
-def _binned_values(img, tile, nty, ntx):
-    """Block means of a demosaiced image (its RGB preview when it has one) and clipped blocks."""
-    sat = img.saturated[: nty * tile, : ntx * tile]
-    clipped = sat.reshape(nty, tile, ntx, tile).any(axis=(1, 3))
-    prev = img.rgb_preview
-    if prev is not None and img.preview_block <= tile:
-        # the decoder's block means, picked at the preview's pitch
-        b = img.preview_block
-        ys = np.minimum((np.arange(nty) * tile + tile // 2) // b, prev.shape[0] - 1)
-        xs = np.minimum((np.arange(ntx) * tile + tile // 2) // b, prev.shape[1] - 1)
-        return prev[np.ix_(ys, xs)], clipped
-    vals = img.data[: nty * tile, : ntx * tile].reshape(nty, tile, ntx, tile)
-    grey = np.nanmean(vals, axis=(1, 3))
-    return np.repeat(grey[..., None], 3, axis=2), clipped
 
 
 def encode_preview(rgb, xyz_to_camera=None, clipped=None, white=0.92, percentile=99.5):
@@ -268,7 +263,7 @@ def _fmt_ci(ci, fmt):
     return f"[{format(ci[0], fmt)}, {format(ci[1], fmt)}]"
 
 
-def panel_text(outcome, counts=None, width=46, max_flag_lines=3):
+def panel_text(outcome, counts=None, width=44, max_flag_lines=3):
     """The live panel's lines for an :class:`Outcome`.
 
     `counts` is ``{"lit": n, "shadow": n}``, the regions of each kind.
@@ -286,14 +281,14 @@ def panel_text(outcome, counts=None, width=46, max_flag_lines=3):
              f"  {100 * m.confidence:.0f}% CI     {_fmt_ci(m.ratio_ci, '.4f')}",
              f"solid angle  {e['solid_angle_sr']:.4g} sr",
              f"  {100 * m.confidence:.0f}% CI     {_fmt_ci(e['solid_angle_ci_sr'], '.4g')}",
-             f"diameter     {e['angular_diameter_deg']:.4f} deg "
-             f"({e['relative_to_sun']:.3g} x real sun)",
+             f"diameter     {e['angular_diameter_deg']:.4f} deg = "
+             f"{e['relative_to_sun']:.3g} x real sun",
              f"model        {e['model']}, K {e['luminance_ratio']:,.0f}"]
     truth = outcome.result.truth
-    if truth and truth.get("solid_angle_sr"):
-        err = e["solid_angle_sr"] / float(truth["solid_angle_sr"]) - 1.0
-        lines.append(f"truth        {float(truth['solid_angle_sr']):.4g} sr (sidecar), "
-                     f"{100 * err:+.2f}%")
+    if truth and truth.get("ratio") and truth.get("solid_angle_sr"):
+        err = m.ratio / float(truth["ratio"]) - 1.0  # the ratio: free of K and the sun angle
+        lines += [f"truth        ratio {float(truth['ratio']):.4g} ({100 * err:+.2f}%)",
+                  f"             {float(truth['solid_angle_sr']):.4g} sr (from the sidecar)"]
     flags = list({f.name: f for f in m.flags}.values())
     lines.append("flags        " + (", ".join(f.name for f in flags) if flags else "none"))
     for f in flags:

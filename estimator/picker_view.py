@@ -21,11 +21,13 @@ from .report import COLORS
 __all__ = ["PickerView", "pick", "display_problem", "HELP", "KEYS"]
 
 #: Keys of the window (also shown in it).
-KEYS = (("drag", "draw a rectangle (from inside a region: move it)"),
+KEYS = (("drag", "draw a rectangle"),
+        ("", "(from inside a region: move it)"),
         ("click", "select a region"),
         ("l / s", "draw lit / shadow regions"),
-        ("p", "rectangles <-> polygons: click the vertices,"),
-        ("", "close on the first or with Enter, Esc cancels"),
+        ("p", "rectangles <-> polygons: click the"),
+        ("", "vertices, close on the first one"),
+        ("", "or with Enter; Esc cancels"),
         ("d, Del", "delete the selected region"),
         ("u, ctrl+z", "undo"),
         ("c", "mark clipped pixels (magenta)"),
@@ -52,15 +54,20 @@ def _pyplot():
 
 
 def display_problem():
-    """None when an interactive matplotlib window can open; else why not (one phrase)."""
+    """None when an interactive matplotlib window can open; else why not (one phrase).
+
+    A notebook or web backend (ipympl's ``%matplotlib widget``, nbagg, webagg) needs no
+    display; a desktop window needs one (DISPLAY or WAYLAND_DISPLAY on Linux) and an
+    interactive backend.
+    """
     import matplotlib  # lazy, as above
 
-    env = os.environ.get("MPLBACKEND", "").lower()
-    web = any(w in env for w in _WEB)
-    if (sys.platform.startswith("linux") and not web
+    backend = matplotlib.get_backend().lower()
+    if any(w in backend for w in _WEB):
+        return None
+    if (sys.platform.startswith("linux")
             and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):
         return "no display (DISPLAY and WAYLAND_DISPLAY are not set)"
-    backend = matplotlib.get_backend().lower()
     if backend in NON_INTERACTIVE:
         return f"no display (matplotlib's backend {backend} is not interactive)"
     return None
@@ -109,16 +116,16 @@ class PickerView:
         self.ax.set_xticks([])
         self.ax.set_yticks([])
         self.ax.format_coord = self._format_coord
-        self.panel_ax = fig.add_axes([0.655, 0.385, 0.335, 0.595])
-        self.help_ax = fig.add_axes([0.655, 0.085, 0.335, 0.29])
+        self.panel_ax = fig.add_axes([0.655, 0.49, 0.335, 0.49])
+        self.help_ax = fig.add_axes([0.655, 0.085, 0.335, 0.39])
         for a in (self.panel_ax, self.help_ax):
             a.set_xticks([])
             a.set_yticks([])
             a.set_facecolor("#f4f4f4")
         self.panel = self.panel_ax.text(0.03, 0.97, "", va="top", ha="left", family="monospace",
                                         fontsize=10, transform=self.panel_ax.transAxes)
-        self.help_ax.text(0.03, 0.95, HELP, va="top", ha="left", family="monospace",
-                          fontsize=8.5, transform=self.help_ax.transAxes, color="#333333")
+        self.help_ax.text(0.03, 0.96, "KEYS\n\n" + HELP, va="top", ha="left", family="monospace",
+                          fontsize=9, transform=self.help_ax.transAxes, color="#333333")
         self.status = fig.text(0.012, 0.018, "", fontsize=10, ha="left", va="bottom")
         from matplotlib.widgets import Button  # lazy, as in _pyplot
 
@@ -143,7 +150,7 @@ class PickerView:
         xa, ya = to_display(np.array([x0, x1], float), np.array([y0, y1], float), fs, flip)
         ext = (min(xa), max(xa), max(ya), min(ya))  # left, right, bottom, top (upright)
         rgb = encode_preview(prev.rgb, p.session.image.metadata.xyz_to_camera, prev.clipped)
-        self.ax.imshow(orient_array(rgb, flip), extent=ext, interpolation="antialiased")
+        self.ax.imshow(orient_array(rgb, flip), extent=ext)
         overlay = np.zeros(prev.clipped.shape + (4,), np.float32)
         overlay[prev.clipped] = CLIPPED_RGBA
         self.clipped_image = self.ax.imshow(orient_array(overlay, flip), extent=ext,
@@ -183,13 +190,16 @@ class PickerView:
         self.figure.canvas.draw_idle()
 
     def _draw_region(self, i, region, verts, selected):
-        from matplotlib.patches import Polygon as PolygonPatch  # lazy, as in _pyplot
+        from matplotlib import patheffects  # lazy, as in _pyplot
+        from matplotlib.patches import Polygon as PolygonPatch
 
         edge, face = EDGE[region.kind], FACE[region.kind]
-        patch = PolygonPatch(verts, closed=True, facecolor=face, edgecolor="none", alpha=0.16)
-        line = PolygonPatch(verts, closed=True, fill=False, edgecolor=edge,
-                            linewidth=3.2 if selected else 2.0,
-                            linestyle="--" if region.source == "auto" else "-")
+        lw = 3.0 if selected else 2.0
+        halo = [patheffects.withStroke(linewidth=lw + 2, foreground="black", alpha=0.45)]
+        patch = PolygonPatch(verts, closed=True, facecolor=face, edgecolor="none", alpha=0.2)
+        line = PolygonPatch(verts, closed=True, fill=False, edgecolor=edge, linewidth=lw,
+                            linestyle="--" if region.source == "auto" else "-",
+                            path_effects=halo)
         self._artists += [self.ax.add_patch(patch), self.ax.add_patch(line)]
         if selected:
             self._artists.append(self.ax.add_patch(PolygonPatch(
@@ -197,12 +207,13 @@ class PickerView:
                 linestyle=(0, (4, 4)))))
         n = sum(1 for r in self.picker.state.regions[: i + 1] if r.kind == region.kind)
         tag = f"{region.kind} {n}" + (" (auto)" if region.source == "auto" else "")
-        x = min(v[0] for v in verts)
-        y = min(v[1] for v in verts)
-        self._artists.append(self.ax.text(
-            x, y, tag, fontsize=9, color="black" if region.kind == "lit" else "white",
-            ha="left", va="bottom", clip_on=True,
-            bbox=dict(boxstyle="square,pad=0.2", facecolor=edge if region.kind == "lit" else face,
+        tag += " (selected)" if selected else ""
+        corner = (min(v[0] for v in verts), min(v[1] for v in verts))
+        self._artists.append(self.ax.annotate(
+            tag, corner, xytext=(5, -5), textcoords="offset points", fontsize=9.5,
+            color="black" if region.kind == "lit" else "white", ha="left", va="top",
+            annotation_clip=True,
+            bbox=dict(boxstyle="square,pad=0.25", facecolor=edge if region.kind == "lit" else face,
                       edgecolor="none", alpha=0.9)))
 
     def _update_panel(self):
@@ -365,8 +376,8 @@ class PickerView:
     def _say_unsaved(self):
         p = self.picker
         if p.unsaved:
-            print(f"sunangle pick: the regions were not written (press w to write "
-                  f"{p.output})", file=self.err or sys.stderr, flush=True)
+            print(f"sunangle pick: quit with regions not written to {p.output} (w writes them)",
+                  file=self.err or sys.stderr, flush=True)
 
 
 def pick(photo, *, output=None, force=False, regions=None, auto=True, show=True, **options):

@@ -404,3 +404,40 @@ def test_importing_the_package_does_not_load_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=60).stdout.split()
     assert out == ["False", "True"]
+
+
+@pytest.mark.parametrize("kind", ["half", "rgb", "exr"])
+def test_demosaiced_modes_and_float_files_preview_and_measure(photo, tmp_path, kind):
+    path, truth, regions = photo
+    mode = None
+    if kind == "exr":
+        scene = synth.render_scene(synth.SceneSpec(width=W, height=H), synth.CameraSpec())
+        path, _ = synth.write_scene(scene, tmp_path / "scene.exr")
+    else:
+        mode = kind
+    picker = Picker(path, mode=mode, auto=False)
+    prev = picker.session.preview()
+    assert prev.rgb.shape[:2] == prev.clipped.shape and prev.extent[1] <= W
+    assert prev.extent[1] >= W - 16 and prev.extent[3] >= H - 16
+    picker.add("lit", Rect(*regions["lit"][0]["rect"]))
+    picker.add("shadow", Rect(*regions["shadow"][0]["rect"]))
+    assert holds_truth(picker.result.to_dict(), truth)
+    if kind == "rgb":  # the decoder's colour preview is drawn
+        agg_view(picker).figure.canvas.draw()
+
+
+@pytest.mark.parametrize("backend, display, problem", [
+    ("module://ipympl.backend_nbagg", None, None), ("widget", None, None),
+    ("tkagg", ":0", None), ("tkagg", None, "DISPLAY"), ("agg", ":0", "backend agg"),
+    ("module://matplotlib_inline.backend_inline", ":0", "not interactive")])
+def test_which_sessions_have_a_display(monkeypatch, backend, display, problem):
+    from estimator import picker_view
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: backend)
+    monkeypatch.setattr(picker_view.sys, "platform", "linux")
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if display:
+        monkeypatch.setenv("DISPLAY", display)
+    else:
+        monkeypatch.delenv("DISPLAY", raising=False)
+    got = picker_view.display_problem()
+    assert (got is None) if problem is None else (problem in got and got.startswith("no display"))
