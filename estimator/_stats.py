@@ -202,12 +202,22 @@ def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
     # distance to the set's bounding box: a lower bound of the distance to the set
     gap = np.maximum(np.maximum(lo - points, points - hi), 0.0)
     bound = np.hypot(gap[:, 0], gap[:, 1])
-    order = np.argsort(bound, kind="stable")
-    dmin, k = np.inf, 0
-    while k < order.size and bound[order[k]] <= dmin:  # exact minimum, nearest first
-        d, _ = nearest_distance(points[order[k:k + 256]], others[edge])
-        dmin, k = min(dmin, float(d.min())), k + 256
-    cand = np.flatnonzero(bound <= reach_of(dmin))
+    # the exact minimum: a point's distance is at least its bound, so once the points with
+    # bound <= t have a distance <= t, no other point is nearer (at most two rounds)
+    t = float(bound.min()) + 2.0 * pitch
+    while True:
+        d, _ = nearest_distance(points[bound <= t], others[edge], brute_force_limit=budget)
+        dmin = float(d.min())
+        if dmin <= t:
+            break
+        t = dmin
+    reach = reach_of(dmin)
+    cand = np.flatnonzero(bound <= reach)
+    # only boundary points within reach of the candidates can be the nearest of one that
+    # counts (their order, hence ties, unchanged)
+    c_lo, c_hi = points[cand].min(axis=0) - reach, points[cand].max(axis=0) + reach
+    e = others[edge]
+    edge = edge[np.all((e >= c_lo) & (e <= c_hi), axis=1)]
     if cand.size * edge.size > budget:
         from scipy.spatial import cKDTree  # lazy: only for sets a grid search cannot bound
         dist, near = cKDTree(others).query(points[cand])

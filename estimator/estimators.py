@@ -391,7 +391,8 @@ def _edge_pairs(lit, shadow, tile, chans):
         raise RegionError("edge method: fewer than 3 tile pairs face each other across the "
                           "shadow edge; draw the regions on both sides of one edge or use "
                           "--method mean")
-    span = float(np.ptp(np.concatenate([lit.centers, shadow.centers]), axis=0).max()) + tile
+    lo = np.minimum(lit.centers.min(axis=0), shadow.centers.min(axis=0))
+    span = float((np.maximum(lit.centers.max(axis=0), shadow.centers.max(axis=0)) - lo).max()) + tile
     if dmin > max(8 * tile, 0.1 * span):  # far apart: they do not face one edge
         raise RegionError(f"edge method: the lit and shadow regions are {dmin:.0f} px "
                           "apart; they must face each other across the shadow edge "

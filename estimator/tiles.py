@@ -242,10 +242,14 @@ def merge_grid(sums, counts, iy, ix, pitch):
     """
     iy0, ix0 = int(iy.min()), int(ix.min())
     width = int(ix.max()) - ix0 + 1
-    uniq, inv = np.unique((iy - iy0) * width + (ix - ix0), return_inverse=True)
+    cell = (iy - iy0) * width + (ix - ix0)
+    # dense bincounts over the bounding grid, then its occupied cells: the same sums (items
+    # added in the same order) as np.unique's inverse, without its sort
+    size = int(cell.max()) + 1
+    uniq = np.flatnonzero(np.bincount(cell, minlength=size))
     C = sums.shape[0]
-    s = np.stack([np.bincount(inv, weights=sums[c]) for c in range(C)])
-    n = np.stack([np.bincount(inv, weights=counts[c]) for c in range(C)])
+    s = np.stack([np.bincount(cell, weights=sums[c], minlength=size)[uniq] for c in range(C)])
+    n = np.stack([np.bincount(cell, weights=counts[c], minlength=size)[uniq] for c in range(C)])
     cy = (uniq // width + iy0 + 0.5) * pitch
     cx = (uniq % width + ix0 + 0.5) * pitch
     return s, n, np.stack([cy, cx], axis=1)
