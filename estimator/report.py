@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import textwrap
 
 import numpy as np
@@ -37,14 +38,17 @@ FORMATS = FIGURE_FORMATS
 
 
 def pyplot():
-    """matplotlib.pyplot, on the headless Agg backend unless a session chose its own."""
+    """matplotlib.pyplot, on the headless Agg backend unless a session chose its own.
+
+    A session has chosen when pyplot is already loaded (a notebook's ``%matplotlib``,
+    a picker window) or MPLBACKEND names a backend: that one is kept, so drawing a
+    report never takes a notebook's or a window's backend away. Otherwise (the
+    command line, a script) figures are drawn off screen and written to files.
+    """
     import matplotlib  # lazy: 0.3 s to import, and only figures need it
 
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "module://matplotlib_inline.backend_inline"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # noqa: BLE001 - an interactive session keeps its backend
-            pass
+    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
 

@@ -128,3 +128,24 @@ def test_cli_report_and_pitfall(tmp_path):
     pit = tmp_path / "pit.png"
     assert main(["pitfall", "-o", str(pit)], out=io.StringIO()) == 0
     assert pit.read_bytes().startswith(b"\x89PNG")
+
+
+def _backend_after_pyplot(setup, env_extra):
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    env.update(env_extra)
+    code = (f"import matplotlib; {setup}; from estimator.report import pyplot; pyplot(); "
+            "print(matplotlib.get_backend().lower())")
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=True, timeout=120).stdout.strip()
+
+
+def test_figures_draw_off_screen_unless_the_session_chose_a_backend():
+    # a fresh process, even with a display: Agg (nothing pops up, files are written)
+    assert _backend_after_pyplot("pass", {"DISPLAY": ":99"}) == "agg"
+    # a backend the session chose (pyplot loaded, or MPLBACKEND) is kept
+    assert _backend_after_pyplot("matplotlib.use('template'); import matplotlib.pyplot",
+                                 {}) == "template"
+    assert _backend_after_pyplot("pass", {"MPLBACKEND": "template"}) == "template"
