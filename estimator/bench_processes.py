@@ -68,11 +68,15 @@ def user_text(proc_rows, loop, band_tab):
     mp = proc_rows[0]["megapixels"] if proc_rows else 0
     lines = ["", f"## What a user waits for: whole processes at {mp:g} MP", "",
              "Each `sunangle measure` process alternates with a process that only decodes "
-             "(`rawpy.imread(f).raw_image_visible.copy()`); medians of the pairwise ratios.", "",
-             "| command | seconds | x bare decode process | peak RSS [MiB] (bare) |",
-             "|---|---:|---:|---:|"]
+             "(`rawpy.imread(f).raw_image_visible.copy()`); medians of the pairwise ratios "
+             "of wall time and of CPU time (user + system: the work done, which a shared "
+             "machine's load moves much less).", "",
+             "| command | seconds | x bare decode process (wall) | x bare (CPU) | "
+             "peak RSS [MiB] (bare) |",
+             "|---|---:|---:|---:|---:|"]
     for r in proc_rows:
         lines.append(f"| {r['what']} | {r['seconds']:.3f} | {r['relative_to_bare_decode']:.2f} | "
+                     f"{r.get('cpu_relative_to_bare_decode', float('nan')):.2f} | "
                      f"{r['peak_rss_mib']:.0f} ({r['bare_peak_rss_mib']:.0f}) |")
     lines += ["", f"{loop['photos']} photos of {loop['megapixels']:g} MP in one process: "
               f"{loop['measure_seconds']:.3f} s per photo against {loop['decode_seconds']:.3f} s "

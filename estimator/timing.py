@@ -15,7 +15,8 @@ import subprocess
 import sys
 import time
 
-__all__ = ["bare_decode_command", "sunangle_command", "run_process", "interleaved",
+__all__ = ["bare_decode_command", "sunangle_command", "run_process", "run_process_usage",
+           "interleaved",
            "in_process_loop"]
 
 
@@ -42,18 +43,28 @@ err = p.stderr.read()
 _, status, usage = os.wait4(p.pid, 0)
 dt = time.perf_counter() - t0
 print(json.dumps([dt, usage.ru_maxrss / 1024.0, os.waitstatus_to_exitcode(status),
-                  err.decode("utf-8", "replace")[-2000:]]))
+                  err.decode("utf-8", "replace")[-2000:], usage.ru_utime + usage.ru_stime]))
 """
 
 
 def run_process(argv):
     """Run argv; return (wall seconds, peak RSS [MiB]). Raises CalledProcessError on failure."""
+    seconds, rss_mib, _ = run_process_usage(argv)
+    return seconds, rss_mib
+
+
+def run_process_usage(argv):
+    """Run argv; return (wall seconds, peak RSS [MiB], CPU seconds: user + system).
+
+    The CPU time is the work the process did, whatever else the machine runs; on a
+    shared machine it moves much less than the wall time.
+    """
     out = subprocess.run([sys.executable, "-S", "-c", _LAUNCHER, json.dumps(list(map(str, argv)))],
                          capture_output=True, text=True, check=True)
-    seconds, rss_mib, code, err = json.loads(out.stdout)
+    seconds, rss_mib, code, err, cpu = json.loads(out.stdout)
     if code:
         raise subprocess.CalledProcessError(code, argv, stderr=err)
-    return seconds, rss_mib  # Linux reports ru_maxrss in KiB
+    return seconds, rss_mib, cpu  # Linux reports ru_maxrss in KiB
 
 
 def interleaved(cases, bare, repeats=5):
@@ -69,15 +80,15 @@ def interleaved(cases, bare, repeats=5):
     -------
     list of dict
         ``what, seconds, bare_seconds, relative_to_bare_decode, peak_rss_mib,
-        bare_peak_rss_mib`` per case; the first pair of each case warms the page cache
-        and is dropped.
+        bare_peak_rss_mib, cpu_seconds, bare_cpu_seconds, cpu_relative_to_bare_decode``
+        per case; the first pair of each case warms the page cache and is dropped.
     """
     rows = []
     for name, argv in cases.items():
         pairs = []
         for _ in range(repeats + 1):
-            a = run_process(argv)
-            b = run_process(bare)
+            a = run_process_usage(argv)
+            b = run_process_usage(bare)
             pairs.append((a, b))
         pairs = pairs[1:]
         rows.append({
@@ -87,6 +98,10 @@ def interleaved(cases, bare, repeats=5):
             "relative_to_bare_decode": statistics.median(p[0][0] / p[1][0] for p in pairs),
             "peak_rss_mib": statistics.median(p[0][1] for p in pairs),
             "bare_peak_rss_mib": statistics.median(p[1][1] for p in pairs),
+            "cpu_seconds": statistics.median(p[0][2] for p in pairs),
+            "bare_cpu_seconds": statistics.median(p[1][2] for p in pairs),
+            "cpu_relative_to_bare_decode": statistics.median(p[0][2] / max(p[1][2], 1e-9)
+                                                             for p in pairs),
         })
     return rows
 

@@ -28,3 +28,16 @@ def test_interleaved_rows_compare_like_with_like():
     assert row["what"] == "same" and row["seconds"] > 0 and row["bare_seconds"] > 0
     # a command against itself: the pairwise ratio is near 1 whatever the machine's load
     assert 0.3 < row["relative_to_bare_decode"] < 3.0
+
+
+def test_cpu_time_counts_the_work_not_the_waiting():
+    """A child that sleeps 0.3 s waits without working; one that spins works."""
+    sleep = [sys.executable, "-c", "import time; time.sleep(0.3)"]
+    spin = [sys.executable, "-c",
+            "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.3: pass"]
+    wall_s, _, cpu_s = timing.run_process_usage(sleep)
+    wall_b, _, cpu_b = timing.run_process_usage(spin)
+    assert wall_s >= 0.3 and cpu_s < 0.25
+    assert cpu_b >= 0.3 and wall_b >= cpu_b * 0.9
+    rows = timing.interleaved({"spin": spin}, sleep, repeats=1)
+    assert rows[0]["cpu_relative_to_bare_decode"] > 1.2
