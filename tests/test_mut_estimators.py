@@ -481,3 +481,159 @@ def test_registry():
              for k, m in METHODS.items()}
     assert flags == {"mean": (False, False, False, False), "median": (False, True, False, False),
                      "edge": (True, False, True, False), "fit": (False, False, False, True)}
+
+
+# ------------------------------------------------------- edge: thresholds at their bounds
+def _edge_with(rows=10, sh_cols=4, lit_cols=3, gap=0.0, x0=0.0, **kw):
+    ls, ss, ll, sl = _edge_stats(rows=rows, sh_cols=sh_cols, lit_cols=lit_cols, **kw)
+    ls = replace(ls, centers=ls.centers + [0.0, gap + x0])
+    ss = replace(ss, centers=ss.centers + [0.0, x0])
+    return ls, ss, ll, sl
+
+
+def test_edge_two_channels_count_half_a_tile_each():
+    ls, ss, _, _ = _edge_stats(C=2)  # 32 px of each channel in a tile of 64
+    assert estimate_edge(_inp(ls, ss, tile=8)).n_units == 10
+
+
+def test_edge_shadow_tiles_three_quarters_full():
+    ls, ss, ll, sl = _edge_stats()
+    counts = ss.counts.copy()
+    counts[0, 3::4] = 0.75 * 64  # the shadow column at the edge: just full enough
+    e = estimate_edge(_inp(ls, _ts(sl * counts, counts, ss.centers), tile=8))
+    llm, slm = ll[0].reshape(10, 3), sl[0].reshape(10, 4)
+    u = 0.5 * (np.log(llm[:, 0] / slm[:, 3]) + np.log(llm[:, 1] / slm[:, 3]))
+    assert e.log_ratio == pytest.approx(u.mean(), rel=1e-12)
+    counts[0, 3::4] = 0.74 * 64  # not: the pairs move one shadow column away
+    e = estimate_edge(_inp(ls, _ts(sl * counts, counts, ss.centers), tile=8))
+    assert e.channels[0].shadow_mean == pytest.approx(slm[:, 2].mean(), rel=1e-12)
+
+
+def test_edge_exactly_three_and_five_shadow_tiles():
+    ls, ss, _, _ = _edge_stats(sh_cols=1, rows=3)  # three full shadow tiles: on to the pairs
+    with pytest.raises(RegionError) as e:
+        estimate_edge(_inp(ls, ss, tile=8))
+    assert str(e.value).startswith("edge method: only 3 shadow tiles face the lit region")
+    ls, ss, _, _ = _edge_stats(rows=5)  # five units are enough
+    assert estimate_edge(_inp(ls, ss, tile=8)).n_units == 5
+    ls, ss, _, _ = _edge_stats(lit_cols=1, rows=2)
+    with pytest.raises(RegionError) as e:
+        estimate_edge(_inp(ls, ss, tile=8))
+    assert str(e.value) == "edge method: the regions have too few full tiles; use --method mean"
+
+
+def test_edge_fewer_than_three_pairs_facing():
+    ls, ss, ll, _ = _edge_stats(lit_cols=1, rows=4)
+    # one lit tile at the edge, three far along it and away from it
+    centers = ls.centers.copy()
+    centers[1:, 1] += 300.0
+    ls = replace(ls, centers=centers)
+    with pytest.raises(RegionError) as e:
+        estimate_edge(_inp(ls, ss, tile=8))
+    assert str(e.value) == ("edge method: fewer than 3 tile pairs face each other across the "
+                            "shadow edge; draw the regions on both sides of one edge or use "
+                            "--method mean")
+
+
+def test_edge_reach_grows_with_the_gap_in_long_regions():
+    """125 rows (1000 px): regions 100 px apart still face each other (0.1 of the span);
+    the lit columns within 100 + max(1.5 * 8, 0.25 * 100) = 125 px pair: four of six."""
+    ls, ss, ll, sl = _edge_with(rows=125, lit_cols=6, gap=92.0)
+    e = estimate_edge(_inp(ls, ss, tile=8))
+    llm, slm = ll[0].reshape(125, 6), sl[0].reshape(125, 4)
+    u = np.log(llm[:, :4] / slm[:, 3:4]).mean(axis=1)
+    assert e.log_ratio == pytest.approx(u.mean(), rel=1e-12)
+    assert e.channels[0].lit_mean == pytest.approx(llm[:, :4].mean(), rel=1e-12)
+
+
+@pytest.mark.parametrize("rows, gap, x0, refused", [
+    (10, 56.0, 0.0, False), (10, 64.0, 0.0, True),         # 8 tiles (64 px) in short regions
+    (125, 92.0, 0.0, False), (125, 100.0, 0.0, True),      # 0.1 of a 1000 px span
+    (125, 100.0, 2000.0, True),                            # the span is along y, not x + y
+])
+def test_edge_far_apart_threshold(rows, gap, x0, refused):
+    ls, ss, _, _ = _edge_with(rows=rows, gap=gap, x0=x0)
+    if not refused:
+        e = estimate_edge(_inp(ls, ss, tile=8))
+        assert math.isfinite(e.log_ratio) and e.n_units >= 10
+        return
+    with pytest.raises(RegionError) as e:
+        estimate_edge(_inp(ls, ss, tile=8))
+    assert str(e.value).startswith(f"edge method: the lit and shadow regions are {8 + gap:.0f} px apart")
+
+
+# ------------------------------------------------------------ median: channel weights
+def test_median_channels_band_weighs_channels_equally(textured_counts):
+    image = mosaic_image(textured_counts, CAM)
+    lit, sh = WindowMask.rectangle(8, 88, 72, 120), WindowMask.rectangle(8, 88, 8, 56)
+    e = estimate_median(_inp(None, None, tile=16, band=CHANNELS, image=image, lit=lit, shadow=sh))
+    assert len(e.channels) == 4
+    assert e.log_ratio == pytest.approx(np.mean([c.log_ratio for c in e.channels]), rel=1e-12)
+    # one channel (demosaiced values): its own log ratio, weight 1
+    vimage, vlit, vsh = _noise_image(0.01, 0.004)
+    e = estimate_median(_inp(None, None, tile=8, band=CHANNELS, image=vimage, lit=vlit,
+                             shadow=vsh))
+    assert e.log_ratio == pytest.approx(e.channels[0].log_ratio, rel=1e-12)
+    assert e.var == pytest.approx(e.channels[0].var, rel=1e-12)
+
+
+def _random_histograms(n=300, seed=11):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        k = int(rng.integers(2, 12))
+        levels = np.sort(rng.choice(np.arange(1, 400), k, replace=False)).astype(np.float32) / 512
+        hist = rng.integers(1, 9, k)
+        yield hist, levels, np.repeat(levels, hist)
+
+
+def test_histogram_density_is_numpys_quantile():
+    """Many small random samples: the raw path's density is np.quantile's (to rounding)."""
+    from estimator.estimators import _Histogram
+    for hist, levels, values in _random_histograms():
+        assert _Histogram(hist, levels).density() == pytest.approx(_median_density(values),
+                                                                   rel=1e-13)
+
+
+@pytest.mark.xfail(strict=True, reason="_Histogram.density differs from np.quantile (numpy "
+                   "2.4) by a few ulp on some samples, though estimators.py and test_stats.py "
+                   "say the raw path gives the pixel path's numbers to the last bit; harmless "
+                   "(1e-16 relative), reported")
+def test_histogram_density_is_numpys_quantile_to_the_last_bit():
+    from estimator.estimators import _Histogram
+    for hist, levels, values in _random_histograms():
+        assert _Histogram(hist, levels).density() == _median_density(values)
+
+
+# ------------------------------------------------------------------------ fit
+@pytest.fixture(scope="module")
+def vignetted_input():
+    from estimator.illumination import fit_illumination
+    from estimator.measure import region_stats
+    from estimator.tiles import coarsen
+    from conftest import scene_masks
+    scene = synth.render_scene(synth.SceneSpec(width=480, height=320, vignetting=0.3,
+                                               shadow_fraction=0.3), synth.CameraSpec())
+    image = mosaic_image(scene.counts, scene.camera)
+    lit, shadow = scene_masks(scene, image)
+    ls, ss = region_stats(image, lit, shadow, 16)
+    (lc, tl), (sc, ts) = coarsen(ls, 16), coarsen(ss, 16)
+    band = image_band(image, "luminance")
+    illum = fit_illumination(lc, sc, max(tl, ts), image.shape, weights=band.weights)
+    return EstimatorInput(image, lit, shadow, ls, ss, 16, lc, sc, (tl, ts), illum, band)
+
+
+def test_fit_channels_use_the_chosen_surface(vignetted_input):
+    """Vignetting biases a constant surface by > 3%; each channel is fitted with the surface
+    the pooled BIC chose, so forcing `constant` biases every channel."""
+    inp = vignetted_input
+    assert inp.illumination.surface != "constant"
+    e = estimate_fit(inp)
+    assert e.log_ratio == inp.illumination.log_ratio
+    assert e.var == pytest.approx(inp.illumination.log_ratio_se ** 2)
+    assert e.dof == inp.illumination.dof
+    assert [c.channel for c in e.channels] == [0, 1, 2, 3]
+    for c in e.channels:
+        assert math.exp(c.log_ratio) == pytest.approx(5.0, rel=0.01)
+    forced = replace(inp, illumination=replace(inp.illumination, surface="constant"))
+    for c in estimate_fit(forced).channels:
+        assert abs(math.exp(c.log_ratio) / 5.0 - 1) > 0.03
