@@ -396,6 +396,44 @@ class LinearImage:
         centers = np.stack([y0 + (ty.ravel() + 0.5) * tile, x0 + (tx.ravel() + 0.5) * tile], axis=1)
         return out_s, out_n, centers, n_clipped
 
+    def raw_pixel_sums(self, ys, xs, groups, n_groups):
+        """Per-channel sums and counts of unclipped pixels by group, from their raw counts.
+
+        The arithmetic of :meth:`raw_tile_sums` (integer sums per CFA cell, then
+        ``(sum - black * n) / (white - black)``) for scattered pixels: the region
+        pixels of tiles only partly inside a region.
+
+        Parameters
+        ----------
+        ys, xs : (n,) int ndarrays
+            Data pixels (rows, columns of the frame, not of a window).
+        groups : (n,) int ndarray
+            Group (tile) of each pixel, 0 .. n_groups - 1.
+
+        Returns
+        -------
+        sums, counts : (C, n_groups) float64 ndarrays
+        n_clipped : (n_groups,) int64 ndarray
+        """
+        if not self.has_raw_tile_sums(2):
+            raise ValueError("raw pixel sums need a 2x2 Bayer mosaic of raw counts")
+        counts = self._counts[ys, xs]
+        cell = (ys % 2) * 2 + xs % 2
+        clipped = counts >= self._saturation_tile.ravel()[cell]
+        ok = ~clipped
+        idx = cell[ok] * n_groups + groups[ok]
+        s = np.bincount(idx, weights=counts[ok], minlength=4 * n_groups).reshape(4, n_groups)
+        k = np.bincount(idx, minlength=4 * n_groups).reshape(4, n_groups).astype(np.float64)
+        C = len(self.channel_names)
+        out_s, out_n = np.zeros((C, n_groups)), np.zeros((C, n_groups))
+        for i in range(2):
+            for j in range(2):
+                c = int(self.cfa_pattern[i, j])
+                b, inv = float(self._black_tile[i, j]), float(self._range_tile[i, j])
+                out_s[c] += (s[2 * i + j] - b * k[2 * i + j]) * inv
+                out_n[c] += k[2 * i + j]
+        return out_s, out_n, np.bincount(groups[clipped], minlength=n_groups).astype(np.int64)
+
     def raw_cell_histograms(self, y0, y1, x0, x1):
         """Histograms of the unclipped raw counts of each CFA channel in a window.
 

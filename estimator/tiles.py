@@ -127,7 +127,9 @@ def window_tile_sums(image, wm, tile):
     """Per-channel sums and counts by tile of a region's window, and clipped pixels by tile.
 
     Solid windows of a Bayer mosaic are summed straight from the raw counts
-    (:meth:`LinearImage.raw_tile_sums`); other regions from normalised values.
+    (:meth:`LinearImage.raw_tile_sums`). Other regions of a Bayer mosaic (polygons,
+    several rectangles, masks) are too, when no pixel is invalid: see
+    :func:`_mosaic_region_sums`. Everything else is summed from normalised values.
 
     Returns
     -------
@@ -137,6 +139,8 @@ def window_tile_sums(image, wm, tile):
     """
     if wm.is_solid and image.has_raw_tile_sums(tile):
         return image.raw_tile_sums(wm.y0, wm.y1, wm.x0, wm.x1, tile)
+    if image.has_raw_tile_sums(tile) and image.window_invalid(wm.y0, wm.y1, wm.x0, wm.x1) is None:
+        return _mosaic_region_sums(image, wm, tile)
     vals, sat, chans = image.window(wm.y0, wm.y1, wm.x0, wm.x1)
     bad = image.window_invalid(wm.y0, wm.y1, wm.x0, wm.x1)
     if wm.is_solid and chans is None and bad is None and not sat.any():
@@ -156,6 +160,71 @@ def window_tile_sums(image, wm, tile):
     sy, sx = np.nonzero(wm.mask & sat)
     n_clipped = np.bincount((sy // tile) * ntx + sx // tile, minlength=G)
     return sums, cnt, _tile_centers(wm.y0, wm.x0, nty, ntx, tile), n_clipped
+
+
+def _mosaic_region_sums(image, wm, tile):
+    """:func:`window_tile_sums` of any region of a 2x2 Bayer mosaic, in raw counts.
+
+    Tiles wholly inside the region come from :meth:`LinearImage.raw_tile_sums` (over
+    the bounding box of those tiles only); tiles partly inside from
+    :meth:`LinearImage.raw_pixel_sums` of their region pixels, so only the region's
+    boundary is read pixel by pixel. The tile grid is the generic one (from the
+    window's y0, x0; the last row and column may be partial).
+
+    Both sum integer counts per CFA cell and normalise the sums, as rectangles do:
+    a tile's sum differs from the generic path's sum of float32 pixel values by
+    that path's float32 rounding of each value (up to ~1e-8 relative per tile,
+    ~1e-15 when 1 / (white - black) is a power of two); counts and clipped counts
+    are the same.
+    """
+    h, w = wm.mask.shape
+    nty, ntx = -(-h // tile), -(-w // tile)
+    C, G = len(image.channel_names), nty * ntx
+    area = (np.minimum(tile, h - np.arange(nty) * tile)[:, None]
+            * np.minimum(tile, w - np.arange(ntx) * tile)[None, :])
+    inside = _mask_tile_counts(wm.mask, tile)
+    full = inside == area
+    sums, cnt = np.zeros((C, nty, ntx)), np.zeros((C, nty, ntx))
+    n_clipped = np.zeros((nty, ntx), np.int64)
+    if full.any():
+        rows, cols = np.flatnonzero(full.any(axis=1)), np.flatnonzero(full.any(axis=0))
+        a, b, c, d = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        s, n, _, k = image.raw_tile_sums(wm.y0 + a * tile, min(wm.y1, wm.y0 + b * tile),
+                                         wm.x0 + c * tile, min(wm.x1, wm.x0 + d * tile), tile)
+        f = full[a:b, c:d]
+        sums[:, a:b, c:d] = np.where(f, s.reshape(C, b - a, d - c), 0.0)
+        cnt[:, a:b, c:d] = np.where(f, n.reshape(C, b - a, d - c), 0.0)
+        n_clipped[a:b, c:d] = np.where(f, k.reshape(b - a, d - c), 0)
+    pty, ptx = np.nonzero((inside > 0) & ~full)
+    if pty.size:
+        off = np.arange(tile)
+        ys = np.broadcast_to((pty * tile)[:, None, None] + off[None, :, None], (pty.size, tile, tile))
+        xs = np.broadcast_to((ptx * tile)[:, None, None] + off[None, None, :], (pty.size, tile, tile))
+        keep = (ys < h) & (xs < w)
+        ys, xs = ys[keep], xs[keep]
+        keep = wm.mask[ys, xs]
+        ys, xs = ys[keep], xs[keep]
+        s, n, k = image.raw_pixel_sums(wm.y0 + ys, wm.x0 + xs, (ys // tile) * ntx + xs // tile, G)
+        sums += s.reshape(C, nty, ntx)  # zero wherever the other part wrote, so exact
+        cnt += n.reshape(C, nty, ntx)
+        n_clipped += k.reshape(nty, ntx)
+    return (sums.reshape(C, G), cnt.reshape(C, G), _tile_centers(wm.y0, wm.x0, nty, ntx, tile),
+            n_clipped.ravel())
+
+
+def _mask_tile_counts(mask, tile):
+    """(nty, ntx) pixels of a boolean mask in each tile (row adds: ~5 ms for 9 MP)."""
+    h, w = mask.shape
+    nty, ntx = -(-h // tile), -(-w // tile)
+    u = mask.view(np.uint8)
+    rows = np.zeros((nty, ntx * tile), np.int32 if tile > 255 else np.uint16)
+    hc = (h // tile) * tile
+    acc = rows[: hc // tile, :w]
+    for i in range(tile):  # contiguous adds; sum(axis=1) and reduceat are 20x slower here
+        acc += u[i:hc:tile]
+    if h > hc:
+        rows[-1, :w] = u[hc:].sum(axis=0)
+    return rows.reshape(nty, ntx, tile).sum(axis=2, dtype=np.int64)
 
 
 def _solid_value_sums(vals, wm, tile):
