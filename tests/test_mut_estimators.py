@@ -133,6 +133,24 @@ def test_mean_leaves_out_a_channel_missing_from_one_region():
     assert e.log_ratio == pytest.approx(math.log(1.05 / 0.2))
 
 
+def test_mean_channel_presence_needs_a_pixel_in_both_regions():
+    # lit lacks channel 1; channel 2 has a single lit pixel: still a channel of both regions
+    ls = _ts([LIT_Y, [0.0] * 4, [1.0, 0, 0, 0]], [LIT_X, [0.0] * 4, [1.0, 0, 0, 0]], _grid(2, 2))
+    ss = _ts([SH_Y, [2.0] * 6, [0.2] * 6], [SH_X, [10.0] * 6, [1.0] * 6], _grid(2, 3, x0=100))
+    e = estimate_mean(_inp(ls, ss))
+    assert [c.channel for c in e.channels] == [0, 2]
+    assert e.channels[1].log_ratio == pytest.approx(math.log(1.0 / 0.2))
+    ss1 = _ts([SH_Y, [2.0] * 6, [0.2, 0, 0, 0, 0, 0]], [SH_X, [10.0] * 6, [1.0, 0, 0, 0, 0, 0]],
+              _grid(2, 3, x0=100))
+    assert [c.channel for c in estimate_mean(_inp(ls, ss1)).channels] == [0, 2]
+
+
+def test_mean_of_a_region_at_exactly_zero_is_nan():
+    ss = _ts([0.0] * 6, SH_X, _grid(2, 3, x0=100))  # pixels, but every one at the black level
+    e = estimate_mean(_inp(LIT, ss))
+    assert math.isnan(e.log_ratio) and math.isnan(e.channels[0].log_ratio)
+
+
 def test_mean_band_weights_on_the_channel_means():
     """A band's value per region is Y = sum(b_c m_c): here a ratio estimator of y = sum b_c y_c."""
     ly1, sy1 = [30.0, 26.0, 34.0, 30.0], [5.0, 6.0, 6.0, 5.0, 7.0, 7.0]
@@ -634,6 +652,14 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
     assert [c.channel for c in e.channels] == [0, 1, 2, 3]
     for c in e.channels:
         assert math.exp(c.log_ratio) == pytest.approx(5.0, rel=0.01)
+    from estimator.illumination import fit_illumination
+    means = {c.channel: c for c in estimate_mean(inp).channels}
+    for c in e.channels:
+        one = fit_illumination(inp.lit_coarse, inp.shadow_coarse, max(inp.coarse_tiles),
+                               inp.image.shape, surface=inp.illumination.surface, channel=c.channel)
+        assert c.var == pytest.approx(one.log_ratio_se ** 2, rel=1e-12) and c.dof == one.dof
+        assert c.lit_mean == pytest.approx(means[c.channel].lit_mean, rel=1e-12)
+        assert c.shadow_mean == pytest.approx(means[c.channel].shadow_mean, rel=1e-12)
     forced = replace(inp, illumination=replace(inp.illumination, surface="constant"))
     for c in estimate_fit(forced).channels:
         assert abs(math.exp(c.log_ratio) / 5.0 - 1) > 0.03
