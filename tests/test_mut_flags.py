@@ -257,3 +257,51 @@ def test_expected_band_contains_one_with_the_margin():
     assert lo.shape == hi.shape == (3,)
     assert np.all(hi - lo >= 2 * flags.CHANNEL_BAND_MARGIN - 1e-12)
     assert np.all(lo < 1.0) and np.all(hi > 1.0)
+
+
+# -------------------------------------------------- thresholds are strict ("above which")
+def test_thresholds_exactly_at_their_values_do_not_flag():
+    assert flags._mixed_materials(flags.MIXED_TEXTURE, 0.0) == []       # big must exceed 0.04
+    assert flags._mixed_materials(0.5, 0.25) == []                      # gap = half of big
+    _one(flags._mixed_materials(0.5, 0.2499), "mixed_materials")
+    # |gap| = 1.5 = 3 * sqrt(0.125 + 0.125)
+    assert flags.method_disagreement(_est(2.5, 0.125), _est(1.0, 0.125)) == []
+    _one(flags.method_disagreement(_est(2.5001, 0.125), _est(1.0, 0.125)), "method_disagreement")
+    om = 8.0
+    half = flags.IMPRECISE * om
+    assert flags.imprecise(_est(om=om, ci=(0.0, 2 * half))) == []     # half-width = 2.5%
+    _one(flags.imprecise(_est(om=om, ci=(0.0, 2 * half * 1.0001))), "imprecise")
+
+
+def test_channel_band_edges_are_inside(grey_mosaic):
+    """No sun-free light (no-sun ratio 0) and a zero-width interval: q is the ratio itself,
+    so a channel exactly at its band's edge can be placed there."""
+    img, band = grey_mosaic
+    lo, hi = flags.expected_excess_band(band.xyz_to_camera)
+    for q in (lo[0], hi[0]):
+        chans = list(_grey_channels(img))
+        chans = [ChannelRatio(c.channel, 1.0, (1.0, 1.0), 1, 1, c.lit_mean, 0.1) for c in chans]
+        chans[0] = ChannelRatio("R", float(q), (float(q), float(q)), 1, 1, chans[0].lit_mean, 0.1)
+        assert flags._channel_disagreement(band, 1.0, chans, 0.0) == [], q
+    # at the top of the band with a wide interval (sd 0.01 in q): inside by far
+    chans = list(_grey_channels(img))
+    r = 1.0 + hi[0] * 4.0
+    chans[0] = _ch(img, "R", r, 1.96 * 4 * 0.01, 165.0)
+    assert flags._channel_disagreement(band, 5.0, tuple(chans), 1.0) == []
+
+
+def test_channel_check_with_a_small_excess(grey_mosaic):
+    # ratio 1.5 over a no-sun ratio of 1: excess 0.5, R at twice that excess
+    img, band = grey_mosaic
+    chans = [ChannelRatio(n, 2.0 if n == "R" else 1.5, (r - 0.001, r + 0.001), 1, 1, d, 0.1)
+             for n, r, d in (("R", 2.0, 0.1), ("G", 1.5, 0.2), ("B", 1.5, 0.15), ("G2", 1.5, 0.2))]
+    msg = _one(flags._channel_disagreement(band, 1.5, chans, 1.0), "channel_disagreement")
+    assert "R 2.000 (excess x2.00" in msg
+
+
+def test_a_channel_outside_rgb_does_not_stop_the_check(grey_mosaic):
+    img, band = grey_mosaic
+    odd = ChannelRatio("Y", 50.0, (49.9, 50.1), 1, 1, 1.0, 0.1)
+    chans = (odd,) + _grey_channels(img, r_red=9.0)
+    msg = _one(flags._channel_disagreement(band, 5.0, chans, 1.0), "channel_disagreement")
+    assert "R 9.000" in msg and "Y 50" not in msg
