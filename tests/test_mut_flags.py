@@ -305,3 +305,15 @@ def test_a_channel_outside_rgb_does_not_stop_the_check(grey_mosaic):
     chans = (odd,) + _grey_channels(img, r_red=9.0)
     msg = _one(flags._channel_disagreement(band, 5.0, chans, 1.0), "channel_disagreement")
     assert "R 9.000" in msg and "Y 50" not in msg
+
+
+@pytest.mark.parametrize("n_sd, flagged", [(2.9, False), (3.1, True)])
+def test_channel_band_counts_three_sigma_above_too(grey_mosaic, n_sd, flagged):
+    img, band = grey_mosaic
+    lo, hi = flags.expected_excess_band(band.xyz_to_camera)
+    sd = 0.05  # in q; excess 4, so 0.2 in ratio
+    r = 1.0 + (hi[0] + n_sd * sd) * 4.0
+    chans = list(_grey_channels(img))
+    chans[0] = _ch(img, "R", r, 1.96 * sd * 4.0, 165.0)
+    got = flags._channel_disagreement(band, 5.0, tuple(chans), 1.0)
+    assert [f.name for f in got] == (["channel_disagreement"] if flagged else [])
