@@ -370,7 +370,8 @@ class LinearImage:
         h, w = win.shape
         nty, ntx = -(-h // tile), -(-w // tile)
         clipped = self._may_clip(win)
-        sums = _cell_sums(win, tile, np.uint32 if tile <= 32 else np.uint64).astype(np.float64)
+        sums = _cell_sums(win, tile, np.uint32 if tile <= 32 else np.uint64,
+                          self._max_count).astype(np.float64)
         ry, rx = _parity_counts(h, nty, tile), _parity_counts(w, ntx, tile)
         n = (ry[:, :, None, None] * rx[None, None, :, :]).astype(np.float64)
         n_clipped = np.zeros(nty * ntx, np.int64)
@@ -543,31 +544,50 @@ class LinearImage:
                 f"{self.mode} mode, {self.shape[1]}x{self.shape[0]} px, {lin}")
 
 
-def _cell_sums(arr, tile, dtype):
-    """(nty, 2, ntx, 2) sums per tile and 2x2 CFA cell, without copying the window."""
+def _cell_sums(arr, tile, dtype, max_value=None):
+    """(nty, 2, ntx, 2) sums per tile and 2x2 CFA cell, without copying the window.
+
+    `max_value` (the largest value in `arr`, when known) lets uint16 counts sum
+    a tile's rows in uint16 when they cannot overflow (12- and 14-bit cameras):
+    no casting loop. Integer sums: the result is exact either way.
+    """
     h, w = arr.shape
     half = tile // 2
     nty, ntx = -(-h // tile), -(-w // tile)
     hc = (h // tile) * tile
     parts = []
     if hc:
-        a = arr[:hc].reshape(hc // tile, half, 2, w)
-        acc = a[:, 0].astype(dtype)
-        for i in range(1, half):  # row adds: contiguous, vectorised, no temporaries
-            acc += a[:, i]
-        parts.append(acc)
+        parts.append(_tile_row_sums(arr[:hc].reshape(hc // tile, half, 2, w), dtype, max_value))
     if h > hc:  # the last, partial row of tiles: pad only that strip
         rem = np.zeros((tile, w), arr.dtype)
         rem[: h - hc] = arr[hc:]
         parts.append(rem.reshape(1, half, 2, w).sum(axis=1, dtype=dtype))
     rows = parts[0] if len(parts) == 1 else np.concatenate(parts)  # (nty, 2, w), small
-    if ntx * tile > w:
-        rows = np.pad(rows, ((0, 0), (0, 0), (0, ntx * tile - w)))
-    cols = rows.reshape(nty, 2, ntx, half, 2)
-    out = cols[:, :, :, 0, :].astype(dtype)
-    for i in range(1, half):  # a loop of adds is 3x faster than sum(axis=3) here
-        out += cols[:, :, :, i, :]
+    if w % 2:
+        rows = np.pad(rows, ((0, 0), (0, 0), (0, 1)))
+    # per column parity, running sums along the row read at each tile's last column pair;
+    # their differences are the tile sums (exact: integer sums wrap and unwrap alike)
+    run = np.cumsum(rows.reshape(nty, 2, rows.shape[2] // 2, 2), axis=2, dtype=dtype)
+    ends = np.minimum(np.arange(1, ntx + 1) * half, rows.shape[2] // 2) - 1
+    at = run[:, :, ends, :]
+    out = at.copy()
+    out[:, :, 1:] -= at[:, :, :-1]
     return out
+
+
+def _tile_row_sums(a, dtype, max_value):
+    """Sums over axis 1 of (nty, half, 2, w) counts, as `dtype`."""
+    half = a.shape[1]
+    if (half > 1 and a.dtype == np.uint16 and max_value is not None
+            and half * int(max_value) <= np.iinfo(np.uint16).max):
+        acc16 = a[:, 0] + a[:, 1]  # no overflow: half * max fits in 16 bits
+        for i in range(2, half):
+            acc16 += a[:, i]
+        return acc16.astype(dtype)
+    acc = a[:, 0].astype(dtype)
+    for i in range(1, half):  # row adds: contiguous, vectorised, no temporaries
+        acc += a[:, i]
+    return acc
 
 
 def _parity_counts(length, n_tiles, tile):
