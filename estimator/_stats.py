@@ -172,6 +172,13 @@ def grid_boundary(centers, pitch):
     return np.flatnonzero(~inner)
 
 
+def _within_box(others, idx, points, margin):
+    """The indices `idx` of `others` inside the bounding box of `points` grown by `margin`."""
+    lo, hi = points.min(axis=0) - margin, points.max(axis=0) + margin
+    o = others[idx]
+    return idx[np.all((o >= lo) & (o <= hi), axis=1)]
+
+
 def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
     """Points within reach of a grid set: the smallest distance and who is near whom.
 
@@ -202,22 +209,17 @@ def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
     # distance to the set's bounding box: a lower bound of the distance to the set
     gap = np.maximum(np.maximum(lo - points, points - hi), 0.0)
     bound = np.hypot(gap[:, 0], gap[:, 1])
-    # the exact minimum: a point's distance is at least its bound, so once the points with
-    # bound <= t have a distance <= t, no other point is nearer (at most two rounds)
-    t = float(bound.min()) + 2.0 * pitch
-    while True:
-        d, _ = nearest_distance(points[bound <= t], others[edge], brute_force_limit=budget)
-        dmin = float(d.min())
-        if dmin <= t:
-            break
-        t = dmin
+    # the exact minimum: the point of smallest bound gives an upper bound u of it; a point
+    # nearer than u has bound <= u, and its nearest boundary point lies within u of it
+    u = float(nearest_distance(points[[int(np.argmin(bound))]], others[edge])[0][0])
+    sel = bound <= u
+    edge_u = _within_box(others, edge, points[sel], u)
+    dmin = float(nearest_distance(points[sel], others[edge_u], brute_force_limit=budget)[0].min())
     reach = reach_of(dmin)
     cand = np.flatnonzero(bound <= reach)
     # only boundary points within reach of the candidates can be the nearest of one that
     # counts (their order, hence ties, unchanged)
-    c_lo, c_hi = points[cand].min(axis=0) - reach, points[cand].max(axis=0) + reach
-    e = others[edge]
-    edge = edge[np.all((e >= c_lo) & (e <= c_hi), axis=1)]
+    edge = _within_box(others, edge, points[cand], reach)
     if cand.size * edge.size > budget:
         from scipy.spatial import cKDTree  # lazy: only for sets a grid search cannot bound
         dist, near = cKDTree(others).query(points[cand])
