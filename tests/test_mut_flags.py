@@ -317,3 +317,33 @@ def test_channel_band_counts_three_sigma_above_too(grey_mosaic, n_sd, flagged):
     chans[0] = _ch(img, "R", r, 1.96 * sd * 4.0, 165.0)
     got = flags._channel_disagreement(band, 5.0, tuple(chans), 1.0)
     assert [f.name for f in got] == (["channel_disagreement"] if flagged else [])
+
+
+def test_clipped_percentage_of_a_half_clipped_region():
+    msg = _one(flags._clipped(NS(n_saturated=500, n_pixels=500), NS(n_saturated=0, n_pixels=9), 0),
+               "clipped")
+    assert "500 of 1000 lit pixels (50.0%) are saturated" in msg
+
+
+def test_penumbra_percentages_of_large_deviations():
+    got = flags.illumination_flags(_fit(log_ratio=math.log(5.0), edge_residual_lit=-0.25,
+                                        edge_residual_shadow=0.5), METHODS["mean"], math.log(5.0))
+    assert "(lit -25.0%, shadow +50.0% against the rest)" in _one(got, "penumbra")
+
+
+@pytest.mark.parametrize("duv, pct", [(0.03, 6), (0.10, 23), (0.15, 36)])
+def test_coloured_surface_error_at_the_table_bounds(duv, pct):
+    # each row holds up to, not including, its bound
+    assert f"~{pct}% in the solid angle" in _one(flags._coloured(duv), "coloured_surface")
+
+
+def test_illumination_thresholds_exactly_at_their_values():
+    # delta BIC exactly 10: not "very strong"
+    assert flags.illumination_flags(_fit(delta_bic=10.0), METHODS["mean"], math.log(5.0)) == []
+    # shift exactly 3 standard errors (0.75 = 3 * 0.25): not beyond them
+    fit = _fit(log_ratio=1.75, log_ratio_se=0.25)
+    assert flags.illumination_flags(fit, METHODS["mean"], 1.0) == []
+    # edge residuals exactly 3 standard errors
+    fit = _fit(log_ratio=1.0, edge_residual_lit=-0.75, edge_residual_se_lit=0.25,
+               edge_residual_shadow=0.75, edge_residual_se_shadow=0.25)
+    assert flags.illumination_flags(fit, METHODS["mean"], 1.0) == []
