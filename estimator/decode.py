@@ -18,7 +18,6 @@ import numpy as np
 from .errors import DecodeError, NonLinearInputError, UnsupportedFormatError
 from ._stats import MAD_TO_SD, median
 from .bands import Band, rgb_weights
-from .exif import read_metadata as read_exif
 from .image import LinearImage, Linearity, Metadata
 from .spectral import interpolate_color_matrix, light_source_cct_k
 from .tiff_tags import read_tiff_tags
@@ -379,7 +378,8 @@ EXIV2_FIELDS = ("capture_time", "utc_offset", "gps_latitude_deg", "gps_longitude
 def exiv2_metadata(path):
     """The :data:`EXIV2_FIELDS` exiv2 reads from any RAW format; {} without python-exiv2."""
     try:
-        md = read_exif(path)
+        from .exif import read_metadata  # optional feature: files tiff_tags cannot read
+        md = read_metadata(path)
     except ImportError:
         return {}
     return {k: md[k] for k in EXIV2_FIELDS if md.get(k) is not None}

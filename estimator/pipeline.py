@@ -11,12 +11,10 @@ from .constants import TEXTBOOK_LUMINANCE_RATIO
 from .decode import exiv2_metadata, load_linear
 from .errors import EstimatorError, RegionError
 from .flags import implausible, imprecise
-from .geometry import geometric_estimate
 from .measure import measure_ratio
 from .model import SceneInputs, choose_scene_model, resolve_scene_model, solve
 from .regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
-from .vignetting import flat_gain_map, lensfun_profile
 
 __all__ = ["PhotoResult", "measure_photo", "measure_image"]
 
@@ -109,6 +107,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     meas = replace(meas, flags=meas.flags + tuple(imprecise(stat)) + tuple(implausible(sol)))
     geo = None
     if penumbra:
+        from .geometry import geometric_estimate  # optional feature: loaded when asked for
         geo = geometric_estimate(image, lit, shadow, meas, sol, model, **penumbra)
         meas = replace(meas, flags=meas.flags + geo.flags)
     return PhotoResult(image=image, measurement=meas, estimate=sol, region_source=region_source,
@@ -207,6 +206,7 @@ def vignetting_gain(image, vignetting, flat=None):
     """(gain or None, what was used) for a photo: a flat frame's gain, the lens profile, none."""
     if vignetting == "none":
         return None, "none"
+    from .vignetting import flat_gain_map, lensfun_profile  # optional feature, as geometry
     if vignetting == "flat":
         f = load_linear(flat, image.mode if image.mode != "linear" else None)
         vals, sat, _ = f.window(0, f.shape[0], 0, f.shape[1])

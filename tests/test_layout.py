@@ -19,6 +19,11 @@ LAZY_OK = {"matplotlib", "skimage", "OpenImageIO", "pvlib", "pandas", "scipy", "
            "tqdm"}
 
 
+#: Package modules of optional features (the penumbra geometry, vignetting, exiv2 metadata):
+#: ~11 ms of imports a plain measurement does not need.
+LAZY_FEATURES = {"geometry", "vignetting", "exif"}
+
+
 def _modules():
     return {p.stem: ast.parse(p.read_text(), str(p)) for p in PKG.glob("*.py")}
 
@@ -76,8 +81,9 @@ def test_function_level_imports_are_only_lazy_heavy_libraries():
     bad = []
     for module, fn, node in nested:
         if isinstance(node, ast.ImportFrom) and node.level:
-            # the command line loads a sub-command's module only when that command runs
-            if module != "cli":
+            # the command line loads a sub-command's module only when that command runs;
+            # optional features' modules load when the feature is asked for
+            if module != "cli" and (node.module or "") not in LAZY_FEATURES:
                 bad.append(f"{module}.{fn}: from .{node.module or ''} import ...")
             continue
         names = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
@@ -139,8 +145,11 @@ def test_help_lists_every_registered_method(capsys, monkeypatch):
 
 
 # a measure process must not pay for what it does not use (issue 13: imports were 4.5x)
+# (multiprocessing is not listed: rawpy loads it)
 _NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estimator.bench",
-                    "estimator.synth", "estimator.report", "pvlib", "colour")  # rawpy loads multiprocessing
+                    "estimator.synth", "estimator.report", "estimator.geometry",
+                    "estimator.penumbra", "estimator.vignetting", "estimator.exif", "pvlib",
+                    "colour")
 
 
 @pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma", "tifffile")),
