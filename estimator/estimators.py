@@ -26,7 +26,8 @@ from typing import Callable
 
 import numpy as np
 
-from ._stats import BlockIndex, blocked_var, blocked_var_rows, median, nearest_within
+from ._stats import (BlockIndex, blocked_var, blocked_var_rows, bounding_box, median,
+                     nearest_within)
 from .errors import RegionError
 from .illumination import fit_illumination
 from .tiles import region_values
@@ -391,8 +392,8 @@ def _edge_pairs(lit, shadow, tile, chans):
         raise RegionError("edge method: fewer than 3 tile pairs face each other across the "
                           "shadow edge; draw the regions on both sides of one edge or use "
                           "--method mean")
-    lo = np.minimum(lit.centers.min(axis=0), shadow.centers.min(axis=0))
-    span = float((np.maximum(lit.centers.max(axis=0), shadow.centers.max(axis=0)) - lo).max()) + tile
+    (lo_l, hi_l), (lo_s, hi_s) = bounding_box(lit.centers), bounding_box(shadow.centers)
+    span = float((np.maximum(hi_l, hi_s) - np.minimum(lo_l, lo_s)).max()) + tile
     if dmin > max(8 * tile, 0.1 * span):  # far apart: they do not face one edge
         raise RegionError(f"edge method: the lit and shadow regions are {dmin:.0f} px "
                           "apart; they must face each other across the shadow edge "

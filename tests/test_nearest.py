@@ -40,3 +40,10 @@ def test_merge_grid_sums_cells_and_orders_them_row_major():
         sel = (iy == y) & (ix == x)
         assert s[:, k] == pytest.approx(sums[:, sel].sum(axis=1), rel=1e-15)
         assert np.array_equal(n[:, k], counts[:, sel].sum(axis=1))
+
+
+def test_bounding_box_is_the_columns_min_and_max():
+    from estimator._stats import bounding_box
+    p = np.random.default_rng(4).normal(size=(1001, 2)) * [3.0, 50.0]
+    lo, hi = bounding_box(p)
+    assert np.array_equal(lo, p.min(axis=0)) and np.array_equal(hi, p.max(axis=0))
