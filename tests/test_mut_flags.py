@@ -347,3 +347,26 @@ def test_illumination_thresholds_exactly_at_their_values():
     fit = _fit(log_ratio=1.0, edge_residual_lit=-0.75, edge_residual_se_lit=0.25,
                edge_residual_shadow=0.75, edge_residual_se_shadow=0.25)
     assert flags.illumination_flags(fit, METHODS["mean"], 1.0) == []
+
+
+# ------------------------------------------------------- demosaiced images: the preview
+def _preview_image(rgb):
+    from estimator.image import LinearImage
+    preview = np.broadcast_to(np.asarray(rgb, np.float32), (8, 8, 3)).copy()
+    return LinearImage.from_values(np.full((64, 64), 0.3, np.float32), rgb_preview=preview,
+                                   preview_block=8)
+
+
+def test_colour_flags_of_demosaiced_data_read_the_preview():
+    from estimator.tiles import WindowMask
+    m = synth.grey_world_matrix(synth.CameraSpec())
+    band = Band("luminance", (1.0,), "test", np.asarray(m), False)
+    lit = WindowMask.rectangle(0, 64, 0, 64)
+    white = m @ np.array([0.9505, 1.0, 1.089])  # D65, near the D55 reference
+    grey = _preview_image(0.4 * white / white.max())
+    assert flags.colour_flags(grey, band, 5.0, (), 1.0, lit=lit) == []
+    red = _preview_image([0.5, 0.1, 0.05])
+    _one(flags.colour_flags(red, band, 5.0, (), 1.0, lit=lit), "coloured_surface")
+    # no lit region, or a preview colour at zero: nothing to judge by
+    assert flags.colour_flags(red, band, 5.0, (), 1.0) == []
+    assert flags.colour_flags(_preview_image([0.5, 0.1, 0.0]), band, 5.0, (), 1.0, lit=lit) == []
