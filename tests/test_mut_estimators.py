@@ -663,3 +663,17 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
     forced = replace(inp, illumination=replace(inp.illumination, surface="constant"))
     for c in estimate_fit(forced).channels:
         assert abs(math.exp(c.log_ratio) / 5.0 - 1) > 0.03
+
+
+@pytest.mark.xfail(strict=True, reason="regions with no CFA channel in common (one-pixel-wide "
+                   "columns of opposite parity) are refused as 'no positive signal (all at or "
+                   "below the black level)', which is not what is wrong; reported")
+def test_regions_without_a_common_channel_are_refused_for_that():
+    from estimator.measure import measure_ratio
+    scene = synth.render_scene(synth.SceneSpec(width=128, height=96), synth.CameraSpec())
+    image = mosaic_image(scene.counts, synth.CameraSpec())
+    # column 100 holds R and G2, column 21 holds G and B (RGGB); both are well lit
+    with pytest.raises(RegionError) as e:
+        measure_ratio(image, WindowMask.rectangle(8, 88, 100, 101),
+                      WindowMask.rectangle(8, 88, 21, 22))
+    assert "black level" not in str(e.value)
