@@ -14,6 +14,7 @@ scenes; these pin the numbers behind them on tiny hand-made inputs:
 """
 
 import math
+import types
 from dataclasses import replace
 
 import numpy as np
@@ -677,3 +678,87 @@ def test_regions_without_a_common_channel_are_refused_for_that():
         measure_ratio(image, WindowMask.rectangle(8, 88, 100, 101),
                       WindowMask.rectangle(8, 88, 21, 22))
     assert "black level" not in str(e.value)
+
+
+# ---------------------------------------------------------------------------- bands
+# (here rather than in a file of their own: adding a file to mutmut's test selection
+# resets every verdict of a campaign; see docs/mutation.md)
+M_XYZ_TO_CAM = np.array([[0.9, 0.3, -0.1], [-0.2, 1.1, 0.2], [0.05, -0.3, 1.4]])
+
+
+def _fake_mosaic(names=("R", "G", "B", "G2"), steps=(0.001, 0.002, 0.004, 0.002),
+                 matrix=M_XYZ_TO_CAM, source="DNG ColorMatrix2"):
+    from estimator.image import Metadata
+    md = Metadata(xyz_to_camera=None if matrix is None else tuple(map(tuple, matrix)),
+                  color_matrix_source=source)
+    return types.SimpleNamespace(channel_names=names, metadata=md,
+                                 count_step=lambda c: steps[c], is_mosaic=True)
+
+
+def test_luminance_band_weights_per_cfa_channel():
+    from estimator.bands import band_for_mosaic
+    y = np.linalg.inv(M_XYZ_TO_CAM)[1]  # camera -> XYZ, its Y row
+    b = band_for_mosaic(_fake_mosaic(), "luminance")
+    assert (b.name, b.fallback) == ("luminance", False)
+    # per channel: the colour's weight, halved for the two greens, over one count's step
+    assert b.weights == pytest.approx((y[0] / 0.001, y[1] / 2 / 0.002, y[2] / 0.004,
+                                       y[1] / 2 / 0.002), rel=1e-12)
+    assert b.source == "Y from the DNG ColorMatrix2"
+    assert np.allclose(b.xyz_to_camera, M_XYZ_TO_CAM)
+    assert b.systematic == 0.03
+    assert band_for_mosaic(_fake_mosaic(source=None), "luminance").source == "Y from the colour matrix"
+
+
+@pytest.mark.parametrize("name, k", [("red", 0), ("green", 1), ("blue", 2)])
+def test_single_colour_bands(name, k):
+    from estimator.bands import band_for_mosaic
+    b = band_for_mosaic(_fake_mosaic(), name)
+    one = [0.0, 0.0, 0.0]
+    one[k] = 1.0
+    steps = (0.001, 0.002, 0.004, 0.002)
+    expect = tuple(one[c] / (2 if col == 1 else 1) / steps[i]
+                   for i, c, col in ((0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 1, 1)))
+    assert b.weights == pytest.approx(expect)
+    assert (b.name, b.fallback, b.xyz_to_camera, b.systematic) == (name, False, None, 0.0)
+    assert b.source == f"the {name} channel"
+
+
+def test_channels_band_and_missing_matrix():
+    from estimator.bands import band_for_mosaic, rgb_weights
+    b = band_for_mosaic(_fake_mosaic(), "channels")
+    assert (b.name, b.weights, b.fallback) == ("channels", None, False)
+    b = band_for_mosaic(_fake_mosaic(matrix=None), "luminance")
+    assert (b.name, b.weights, b.fallback, b.systematic) == ("luminance", None, True, 0.0)
+    singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]])
+    assert band_for_mosaic(_fake_mosaic(matrix=singular), "luminance").fallback
+    # the (R + 2G + B) / 4 mix of v0.1 for demosaiced data
+    assert rgb_weights("channels", None)[:2] == ((0.25, 0.5, 0.25), "v0.1 channel mix (R + 2G + B) / 4")
+    w, source, m, fb = rgb_weights("luminance", _fake_mosaic(matrix=None).metadata)
+    assert (w, m, fb) == ((0.25, 0.5, 0.25), None, True)
+
+
+@pytest.mark.parametrize("band, name, fallback", [("luminance", "luminance", True),
+                                                  ("green", "channels", False),
+                                                  ("channels", "channels", False)])
+def test_a_cfa_of_other_colours_combines_channels(band, name, fallback):
+    from estimator.bands import band_for_mosaic
+    b = band_for_mosaic(_fake_mosaic(names=("C", "Y", "M", "G")), band)
+    assert (b.name, b.weights, b.xyz_to_camera, b.fallback) == (name, None, None, fallback)
+
+
+def test_unknown_band_names_the_choices():
+    from estimator.bands import band_for_mosaic
+    for f in (lambda: band_for_mosaic(_fake_mosaic(), "infrared"),
+              lambda: image_band(LinearImage.from_values(np.ones((4, 4))), "infrared")):
+        with pytest.raises(ValueError) as e:
+            f()
+        assert str(e.value) == ("unknown band 'infrared'; use one of luminance, green, red, "
+                                "blue, channels")
+
+
+def test_image_band_of_demosaiced_data():
+    v = LinearImage.from_values(np.ones((4, 4)))
+    b = image_band(v, "green")
+    assert (b.name, b.weights, b.fallback) == ("green", (1.0,), False)
+    vb = Band("luminance", (1.0,), "decoded as Y", M_XYZ_TO_CAM, False)
+    assert image_band(LinearImage.from_values(np.ones((4, 4)), values_band=vb), "green") is vb
