@@ -729,10 +729,12 @@ def test_channels_band_and_missing_matrix():
     assert (b.name, b.weights, b.fallback) == ("channels", None, False)
     b = band_for_mosaic(_fake_mosaic(matrix=None), "luminance")
     assert (b.name, b.weights, b.fallback, b.systematic) == ("luminance", None, True, 0.0)
+    assert "no colour matrix" in b.source
     singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]])
     assert band_for_mosaic(_fake_mosaic(matrix=singular), "luminance").fallback
     # the (R + 2G + B) / 4 mix of v0.1 for demosaiced data
-    assert rgb_weights("channels", None)[:2] == ((0.25, 0.5, 0.25), "v0.1 channel mix (R + 2G + B) / 4")
+    assert rgb_weights("channels", None) == ((0.25, 0.5, 0.25), "v0.1 channel mix (R + 2G + B) / 4",
+                                             None, False)  # asked for: not a fallback
     w, source, m, fb = rgb_weights("luminance", _fake_mosaic(matrix=None).metadata)
     assert (w, m, fb) == ((0.25, 0.5, 0.25), None, True)
 
@@ -744,6 +746,7 @@ def test_a_cfa_of_other_colours_combines_channels(band, name, fallback):
     from estimator.bands import band_for_mosaic
     b = band_for_mosaic(_fake_mosaic(names=("C", "Y", "M", "G")), band)
     assert (b.name, b.weights, b.xyz_to_camera, b.fallback) == (name, None, None, fallback)
+    assert "inverse-variance channel combination" in b.source  # what the report shows
 
 
 def test_unknown_band_names_the_choices():
@@ -760,5 +763,6 @@ def test_image_band_of_demosaiced_data():
     v = LinearImage.from_values(np.ones((4, 4)))
     b = image_band(v, "green")
     assert (b.name, b.weights, b.fallback) == ("green", (1.0,), False)
+    assert "single channel" in b.source
     vb = Band("luminance", (1.0,), "decoded as Y", M_XYZ_TO_CAM, False)
     assert image_band(LinearImage.from_values(np.ones((4, 4)), values_band=vb), "green") is vb
