@@ -306,7 +306,8 @@ def estimate_median(inp):
 
     Its interval uses the median's influence function with a density estimate
     at the median [2]_. Rectangles of a Bayer mosaic are read as histograms of
-    the raw counts (the same numbers, without gathering the pixels).
+    the raw counts (without gathering the pixels): the same medians, and the density
+    to rounding (at most a few ulp from np.quantile's).
     """
     image, tile = inp.image, inp.tile
     fast = all(wm.is_solid for wm in (inp.lit, inp.shadow)) and image.has_raw_tile_sums(tile)

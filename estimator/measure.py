@@ -13,6 +13,8 @@ import math
 import threading
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import estimators
 from ._stats import t_quantile
 from .bands import image_band
@@ -166,6 +168,10 @@ def _check_usable(ls, ss):
         if st.n_pixels == 0:
             raise RegionError(f"every pixel of the {name} region is saturated (clipped); "
                               "nothing is left to measure: choose another region or photo")
+    if not np.any((ls.counts.sum(axis=1) > 0) & (ss.counts.sum(axis=1) > 0)):
+        raise RegionError("the lit and shadow regions share no colour channel of the sensor's "
+                          "colour filter (a region one pixel wide or tall sees only some "
+                          "colours): draw both at least 2 px wide and tall")
 
 
 def _variances(image, ls, ss, result, band, ratio, no_sun):

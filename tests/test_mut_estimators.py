@@ -614,9 +614,8 @@ def test_histogram_density_is_numpys_quantile():
 
 
 @pytest.mark.xfail(strict=True, reason="_Histogram.density differs from np.quantile (numpy "
-                   "2.4) by a few ulp on some samples, though estimators.py and test_stats.py "
-                   "say the raw path gives the pixel path's numbers to the last bit; harmless "
-                   "(1e-16 relative), reported")
+                   "2.4) by a few ulp on some samples (1e-16 relative; the docstrings say so): "
+                   "if this passes, numpy's lerp and ours agree exactly again")
 def test_histogram_density_is_numpys_quantile_to_the_last_bit():
     from estimator.estimators import _Histogram
     for hist, levels, values in _random_histograms():
@@ -666,9 +665,6 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
         assert abs(math.exp(c.log_ratio) / 5.0 - 1) > 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="regions with no CFA channel in common (one-pixel-wide "
-                   "columns of opposite parity) are refused as 'no positive signal (all at or "
-                   "below the black level)', which is not what is wrong; reported")
 def test_regions_without_a_common_channel_are_refused_for_that():
     from estimator.measure import measure_ratio
     scene = synth.render_scene(synth.SceneSpec(width=128, height=96), synth.CameraSpec())
@@ -678,6 +674,11 @@ def test_regions_without_a_common_channel_are_refused_for_that():
         measure_ratio(image, WindowMask.rectangle(8, 88, 100, 101),
                       WindowMask.rectangle(8, 88, 21, 22))
     assert "black level" not in str(e.value)
+    assert "share no colour channel" in str(e.value) and "2 px wide" in str(e.value)
+    # one column of each parity in each region: channels in common, measured
+    r = measure_ratio(image, WindowMask.rectangle(8, 88, 100, 102),
+                      WindowMask.rectangle(8, 88, 21, 23))
+    assert r.ratio > 1
 
 
 # ---------------------------------------------------------------------------- bands

@@ -56,7 +56,8 @@ def test_nearest_distance_both_paths(limit):
 
 
 def test_histogram_median_and_density_equal_the_array_versions():
-    """The raw-count median path gives the very numbers of the pixel path (to the last bit)."""
+    """The raw-count median path gives the pixel path's median exactly, and its density here
+    exactly too (on some samples a few ulp apart: test_mut_estimators pins that)."""
     from estimator.estimators import _grouped_median, _Histogram, _median_density
 
     rng = np.random.default_rng(7)
