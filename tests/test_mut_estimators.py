@@ -665,6 +665,21 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
         assert abs(math.exp(c.log_ratio) / 5.0 - 1) > 0.03
 
 
+def test_a_channel_whose_fit_fails_is_left_out_and_the_others_still_reported(
+        vignetted_input, monkeypatch):
+    """estimate_fit__mutmut_30 (continue -> break) survived: nothing had a channel fail."""
+    from estimator import estimators
+    real = estimators.fit_illumination
+
+    def fails_for_the_first_channel(*args, channel=None, **kw):
+        return None if channel == 0 else real(*args, channel=channel, **kw)
+
+    monkeypatch.setattr(estimators, "fit_illumination", fails_for_the_first_channel)
+    e = estimate_fit(vignetted_input)
+    assert [c.channel for c in e.channels] == [1, 2, 3]
+    assert e.log_ratio == vignetted_input.illumination.log_ratio  # the pooled fit stands
+
+
 def test_regions_without_a_common_channel_are_refused_for_that():
     from estimator.measure import measure_ratio
     scene = synth.render_scene(synth.SceneSpec(width=128, height=96), synth.CameraSpec())
