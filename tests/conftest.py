@@ -1,6 +1,7 @@
 """Shared fixtures: synthetic scenes written as real files, and the real camera RAW."""
 
 import os
+import signal
 from pathlib import Path
 
 import matplotlib
@@ -8,6 +9,12 @@ import numpy as np
 import pytest
 
 matplotlib.use("Agg")
+
+# A job started in the background of a non-interactive shell (some CI runners, `cmd &`)
+# inherits SIGINT ignored, and Python then never raises KeyboardInterrupt; the Ctrl-C tests
+# need the default. A handler (unlike "ignored") is reset to the default in child processes.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 from estimator import synth  # noqa: E402
 from estimator.image import LinearImage, Metadata  # noqa: E402
