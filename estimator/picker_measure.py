@@ -18,13 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import estimators
-from .bands import BANDS
 from .constants import TEXTBOOK_LUMINANCE_RATIO
-from .decode import load_linear
-from .errors import EstimatorError, RegionError
+from .errors import EstimatorError
 from .model import SceneInputs, resolve_scene_model
-from .pipeline import VIGNETTING, measure_image, vignetting_gain
+from .pipeline import check_options, decode_for_measurement, measure_image
 from .regions import Rect, find_regions, load_regions_file, to_window_mask
 from .scenefiles import XYZ_TO_REC709, sidecar_path, srgb_encode
 
@@ -79,22 +76,13 @@ class PhotoSession:
                  luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, luminance_ratio_ci=None,
                  scene=SceneInputs(), assume_linear=False, assume_srgb=False,
                  vignetting="none", flat=None, penumbra=None):
-        estimators.get(method)  # an unknown method fails before the decode
-        if band not in BANDS:
-            raise RegionError(f"unknown band {band!r}; use one of {', '.join(BANDS)}")
-        if vignetting not in VIGNETTING:
-            raise RegionError(f"unknown vignetting correction {vignetting!r}; use one of "
-                              f"{', '.join(VIGNETTING)}")
-        if (flat is not None) != (vignetting == "flat"):
-            raise RegionError("a flat frame goes with --vignetting flat, and --vignetting flat "
-                              "needs --flat FLAT")
+        check_options(method, band, vignetting, flat)  # before the decode
         self.path = os.fspath(path)
-        #: the decoded photo, without a vignetting gain (the preview reads its raw counts)
-        self.decoded = load_linear(self.path, mode, assume_linear=assume_linear,
-                                   assume_srgb=assume_srgb, band=band)
-        gain, self.vignetting = vignetting_gain(self.decoded, vignetting, flat)
-        #: the image every measurement reads
-        self.image = self.decoded.with_gain(gain) if gain is not None else self.decoded
+        #: the decoded photo without a vignetting gain (the preview reads its raw counts),
+        #: and the image every measurement reads
+        self.decoded, self.image, self.vignetting = decode_for_measurement(
+            self.path, mode, band=band, assume_linear=assume_linear, assume_srgb=assume_srgb,
+            vignetting=vignetting, flat=flat)
         self.model = resolve_scene_model(self.image, scene)
         self.method, self.band, self.penumbra = method, band, penumbra
         self.luminance_ratio, self.luminance_ratio_ci = luminance_ratio, luminance_ratio_ci

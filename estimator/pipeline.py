@@ -163,9 +163,7 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
         raise RegionError("give regions one way only: --lit/--shadow, --regions or --auto")
     if (lit or shadow) and not (lit and shadow):
         raise RegionError("give both a --lit and a --shadow region")
-    estimators.get(method)  # an unknown method fails before the decode
-    if band not in BANDS:
-        raise RegionError(f"unknown band {band!r}; use one of {', '.join(BANDS)}")
+    check_options(method, band, vignetting, flat)
     truth = None
     source = "user"
     if regions_file is not None:  # a bad regions file fails before the decode
@@ -174,16 +172,9 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
         if isinstance(doc, dict) and doc.get("geometry") and scene.geometry is None:
             scene = replace(scene, geometry=doc["geometry"])
         source = "file"
-    if vignetting not in VIGNETTING:
-        raise RegionError(f"unknown vignetting correction {vignetting!r}; use one of "
-                          f"{', '.join(VIGNETTING)}")
-    if (flat is not None) != (vignetting == "flat"):
-        raise RegionError("a flat frame goes with --vignetting flat, and --vignetting flat "
-                          "needs --flat FLAT")
-    image = load_linear(path, mode, assume_linear=assume_linear, assume_srgb=assume_srgb, band=band)
-    gain, vignetting_used = vignetting_gain(image, vignetting, flat)
-    if gain is not None:
-        image = image.with_gain(gain)
+    _, image, vignetting_used = decode_for_measurement(
+        path, mode, band=band, assume_linear=assume_linear, assume_srgb=assume_srgb,
+        vignetting=vignetting, flat=flat)
     model = resolve_scene_model(image, scene)
     found = None
     if auto:
@@ -200,6 +191,29 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
 
 #: Vignetting corrections `measure_photo` knows.
 VIGNETTING = ("none", "flat", "lensfun", "auto")
+
+
+def check_options(method, band, vignetting, flat):
+    """RegionError for an unknown method, band or vignetting correction, before any decode."""
+    estimators.get(method)
+    if band not in BANDS:
+        raise RegionError(f"unknown band {band!r}; use one of {', '.join(BANDS)}")
+    if vignetting not in VIGNETTING:
+        raise RegionError(f"unknown vignetting correction {vignetting!r}; use one of "
+                          f"{', '.join(VIGNETTING)}")
+    if (flat is not None) != (vignetting == "flat"):
+        raise RegionError("a flat frame goes with --vignetting flat, and --vignetting flat "
+                          "needs --flat FLAT")
+
+
+def decode_for_measurement(path, mode=None, *, band="luminance", assume_linear=False,
+                           assume_srgb=False, vignetting="none", flat=None):
+    """(decoded, image, vignetting used): the photo as decoded, and with its vignetting
+    gain divided out (the same object when there is none)."""
+    decoded = load_linear(path, mode, assume_linear=assume_linear, assume_srgb=assume_srgb,
+                          band=band)
+    gain, used = vignetting_gain(decoded, vignetting, flat)
+    return decoded, (decoded.with_gain(gain) if gain is not None else decoded), used
 
 
 def vignetting_gain(image, vignetting, flat=None):
