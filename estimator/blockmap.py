@@ -151,7 +151,8 @@ def distance_to(mask, limit):
     last = np.maximum.accumulate(np.where(m, x, -(2 * cap + w)), axis=1)
     first = np.minimum.accumulate(np.where(m, x, 2 * cap + 2 * w)[:, ::-1], axis=1)[:, ::-1]
     along = np.minimum(np.minimum(x - last, first - x), cap)
-    g2 = (along * along).astype(np.int32)
+    # int16 holds cap**2 + dy**2 for caps up to 127: half the memory traffic of int32
+    g2 = (along * along).astype(np.int16 if 2 * cap * cap <= np.iinfo(np.int16).max else np.int32)
     best = g2.copy()
     tmp = np.empty_like(g2)
     for dy in range(1, min(cap, h - 1) + 1):  # only rows within the cap can be nearer
@@ -159,4 +160,4 @@ def distance_to(mask, limit):
         np.minimum(best[dy:], tmp[:-dy], out=best[dy:])
         np.add(g2[dy:], dy * dy, out=tmp[dy:])
         np.minimum(best[:-dy], tmp[dy:], out=best[:-dy])
-    return np.sqrt(best)
+    return np.sqrt(best, dtype=np.float64)

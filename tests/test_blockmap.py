@@ -96,7 +96,7 @@ def test_largest_component_counts_only_edge_neighbours_and_breaks_ties_by_raster
 
 
 @pytest.mark.parametrize("shape", SHAPES)
-@pytest.mark.parametrize("limit", [3, 10.5, 42])
+@pytest.mark.parametrize("limit", [3, 10.5, 42, 127, 200])  # 200: past int16's reach
 def test_distance_is_scipys_within_the_limit_and_beyond_it_above(shape, limit):
     for m in _masks(shape, 4):
         if not m.any():
