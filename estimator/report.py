@@ -34,7 +34,6 @@ COLORS = {
     "sun": "#000000",
     "textbook": "#56B4E9",   # sky blue
 }
-FORMATS = FIGURE_FORMATS
 
 
 def pyplot():
@@ -360,7 +359,7 @@ def save_figure(fig, path, *, force=False, dpi=110):
     """Write a figure atomically (png, pdf or svg by extension); refuse to overwrite without force."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
-    if ext not in FORMATS:
+    if ext not in FIGURE_FORMATS:
         raise EstimatorError(f"{path}: report must end in .png, .pdf or .svg")
     import matplotlib
 
