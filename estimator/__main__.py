@@ -3,7 +3,8 @@
 One photo at a time needs no BLAS thread pool: the only BLAS work is a tiny
 least-squares fit, and starting OpenBLAS's threads costs ~40 ms of every run.
 The variable must be set before numpy is imported, so it is set here, in the
-command's entry module, and not for library users.
+command's entry module, and not for library users. The entry module also starts
+the photo's decode early (:mod:`estimator.prefetch`).
 """
 
 import os
@@ -11,10 +12,16 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 try:
-    from .cli import run  # noqa: E402  (after the thread setting, on purpose)
-except KeyboardInterrupt:  # Ctrl-C during the imports: one line, as everywhere else
     import sys
 
+    from . import prefetch
+    from ._io import quiet_native_stderr
+
+    quiet_native_stderr()  # before the prefetch: LibRaw's own prints go to the sink
+    # the photo's LibRaw unpack runs while the package loads (see estimator.prefetch)
+    prefetch.start_from_argv(sys.argv[1:])
+    from .cli import run  # noqa: E402  (after the thread setting, on purpose)
+except KeyboardInterrupt:  # Ctrl-C during the imports: one line, as everywhere else
     print("sunangle: interrupted", file=sys.stderr)
     raise SystemExit(130) from None
 

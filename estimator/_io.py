@@ -28,9 +28,7 @@ import errno
 import json
 import math
 import os
-import shutil
 import signal
-import tempfile
 import sys
 import threading
 
@@ -223,6 +221,8 @@ def atomic_path(path, force=False):
     directory = os.path.dirname(os.path.abspath(path))
     stem, ext = os.path.splitext(os.path.basename(path))
     with interruptible():
+        import tempfile  # lazy, as below: 2 ms of every command's start-up
+
         fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".tmp{ext}", dir=directory)
         os.close(fd)
         try:
@@ -266,6 +266,9 @@ def atomic_set(paths, force=False):
     check_output(paths, force, new_folder=True)
     new_folder = not os.path.isdir(folder)
     with interruptible():
+        import shutil  # lazy: most commands write no file set
+        import tempfile
+
         if new_folder:
             parent, name = os.path.split(folder)
             tmpdir = tempfile.mkdtemp(prefix=f".{name}.", suffix=".tmp", dir=parent)
@@ -375,11 +378,11 @@ def quiet_native_stderr():
     pending errors at exit) to a discarded file; ``sys.stderr`` keeps the real stream, so the
     command's one line and the bench's progress still show. For the command only, not for
     library users; ``SUNANGLE_DEBUG=1`` leaves fd 2 alone."""
-    if sys.stderr is None or os.environ.get("SUNANGLE_DEBUG"):
-        return
+    if sys.stderr is None or os.environ.get("SUNANGLE_DEBUG") or _NATIVE_STDERR:
+        return  # (once: a second call would send sys.stderr to the sink)
     with contextlib.suppress(OSError, ValueError, AttributeError):
         real = os.dup(2)
-        sink = tempfile.TemporaryFile()
+        sink = open(os.devnull, "wb")
         sys.stderr.flush()
         os.dup2(sink.fileno(), 2)
         _NATIVE_STDERR.append(sink)

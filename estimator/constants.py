@@ -1,6 +1,7 @@
 """Physical constants and textbook values, each with its source."""
 
 import math
+import os
 
 #: Sun/sky luminance ratio K = L_sun / L_sky of the textbook exercise
 #: (Levoy, Stanford CS178 radiometry notes; docs/physics.md). [unitless]
@@ -16,3 +17,15 @@ SUN_SOLID_ANGLE_SR = 2.0 * math.pi * (1.0 - math.cos(SUN_ANGULAR_DIAMETER_RAD / 
 
 #: Figure files the tool writes (matplotlib's vector and raster formats).
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
+
+
+#: Files sent to rawpy/LibRaw (lower case, with the dot).
+RAW_EXTENSIONS = frozenset(
+    ".dng .cr2 .cr3 .crw .nef .nrw .arw .srf .sr2 .raf .orf .rw2 .pef .ptx .srw .kdc .dcr "
+    ".k25 .mrw .mos .erf .3fr .fff .iiq .rwl .x3f .mef .raw .gpr".split())
+#: Files sent to OpenImageIO.
+OIIO_EXTENSIONS = frozenset(".exr .hdr .tif .tiff .png .jpg .jpeg .pfm".split())
+
+#: Largest image decoded, checked from the file's header before any pixel is read; a
+#: header can declare far more pixels than the file holds (a decompression bomb).
+MAX_PIXELS = int(float(os.environ.get("SUNANGLE_MAX_MEGAPIXELS", "500")) * 1e6)

@@ -16,6 +16,8 @@ import struct
 import numpy as np
 
 from .errors import DecodeError, NonLinearInputError, UnsupportedFormatError
+from .constants import MAX_PIXELS, OIIO_EXTENSIONS, RAW_EXTENSIONS
+from .prefetch import take as take_prefetched
 from ._stats import MAD_TO_SD, median
 from .bands import Band, rgb_weights
 from .image import LinearImage, Linearity, Metadata
@@ -25,13 +27,6 @@ from .tiff_tags import read_tiff_tags
 __all__ = ["load_linear", "read_mask", "RAW_MODES", "RAW_EXTENSIONS", "OIIO_EXTENSIONS"]
 
 RAW_MODES = ("mosaic", "rgb", "half")
-
-#: Files sent to rawpy/LibRaw (lower case, with the dot).
-RAW_EXTENSIONS = frozenset(
-    ".dng .cr2 .cr3 .crw .nef .nrw .arw .srf .sr2 .raf .orf .rw2 .pef .ptx .srw .kdc .dcr "
-    ".k25 .mrw .mos .erf .3fr .fff .iiq .rwl .x3f .mef .raw .gpr".split())
-#: Files sent to OpenImageIO.
-OIIO_EXTENSIONS = frozenset(".exr .hdr .tif .tiff .png .jpg .jpeg .pfm".split())
 
 _DISPLAY_FORMATS = {"jpeg", "png"}
 
@@ -113,11 +108,6 @@ def _rawpy_error(path, exc):
     return DecodeError(f"{path}: LibRaw could not decode the file ({exc.__class__.__name__}: {exc})")
 
 
-#: Largest image decoded, checked from the file's header before any pixel is read; a
-#: header can declare far more pixels than the file holds (a decompression bomb).
-MAX_PIXELS = int(float(os.environ.get("SUNANGLE_MAX_MEGAPIXELS", "500")) * 1e6)
-
-
 def _check_pixel_budget(path, width, height, channels=1):
     if width * height * channels > MAX_PIXELS:
         raise DecodeError(f"{path}: the header declares {width}x{height} pixels "
@@ -129,7 +119,7 @@ def _load_raw(path, mode, band="luminance"):
     import rawpy  # lazy: EXR/TIFF users and `solve` need no LibRaw
 
     try:
-        raw = rawpy.imread(path)
+        raw = take_prefetched(path) or rawpy.imread(path)
     except rawpy.LibRawError as exc:
         raise _rawpy_error(path, exc) from None
     except OSError as exc:

@@ -16,7 +16,9 @@ PKG = Path(__file__).resolve().parents[1] / "estimator"
 #: Libraries a function may import lazily: heavy to import, or optional extras.
 LAZY_OK = {"matplotlib", "skimage", "OpenImageIO", "pvlib", "pandas", "scipy", "rawpy",
            "tifffile", "pidng", "colour", "exiv2", "lensfunpy", "dask", "distributed", "pyarrow",
-           "tqdm"}
+           "tqdm",
+           # the standard library's slowest for a command that writes no file (~4.5 ms)
+           "tempfile", "shutil"}
 
 
 #: Package modules of optional features (the penumbra geometry, vignetting, exiv2 metadata):

@@ -1,0 +1,127 @@
+"""The RAW prefetch of the command's entry module: a head start that never changes an answer."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from estimator import cli, decode, prefetch
+from estimator.errors import DecodeError
+
+
+@pytest.fixture(autouse=True)
+def no_leftovers():
+    yield
+    for path in list(prefetch._pending):  # a test that started but did not take
+        raw = prefetch.take(path)
+        if raw is not None:
+            raw.close()
+
+
+def test_take_hands_out_the_unpacked_file_once(write_scene):
+    _, img, _ = write_scene()
+    assert prefetch.start(img)
+    raw = prefetch.take(img)
+    assert raw is not None
+    fresh = decode.load_linear(img)  # nothing pending any more: a fresh decode
+    np.testing.assert_array_equal(raw.raw_image_visible, fresh.counts)
+    assert prefetch.take(img) is None
+    raw.close()
+
+
+def test_load_linear_uses_the_prefetch_and_gives_the_same_image(write_scene):
+    _, img, _ = write_scene()
+    plain = decode.load_linear(img)
+    assert prefetch.start(os.path.relpath(img))  # relative and absolute names are one file
+    early = decode.load_linear(img)
+    assert str(img) not in prefetch._pending and os.path.abspath(img) not in prefetch._pending
+    np.testing.assert_array_equal(early.counts, plain.counts)
+    assert early.metadata == plain.metadata
+
+
+def test_a_file_replaced_after_the_prefetch_is_decoded_again(write_scene, tmp_path):
+    import shutil
+
+    from estimator import synth
+    _, img, _ = write_scene()
+    assert prefetch.start(img)
+    prefetch._pending[os.path.abspath(img)][0].join()
+    other = synth.render_scene(synth.SceneSpec(width=256, height=192, seed=99), synth.CameraSpec())
+    kept, _ = synth.write_scene(other, tmp_path / "other.dng")
+    shutil.copy(kept, tmp_path / "new.dng")
+    os.replace(tmp_path / "new.dng", img)  # a new inode, as an editor's save makes
+    image = decode.load_linear(img)
+    np.testing.assert_array_equal(image.counts, decode.load_linear(kept).counts)
+    assert prefetch.take(img) is None
+
+
+def test_a_changed_file_is_not_handed_out(write_scene, tmp_path):
+    _, img, _ = write_scene()
+    assert prefetch.start(img)
+    prefetch._pending[os.path.abspath(img)][0].join()
+    st = os.stat(img)
+    os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert prefetch.take(img) is None
+
+
+def test_a_corrupt_file_gets_the_decode_s_own_error(write_scene, tmp_path):
+    _, img, _ = write_scene()
+    bad = tmp_path / "cut.dng"
+    bad.write_bytes(open(img, "rb").read()[:5000])
+    with pytest.raises(DecodeError) as plain:
+        decode.load_linear(bad)
+    assert prefetch.start(bad)
+    prefetch._pending[os.path.abspath(bad)][0].join()
+    assert prefetch._pending[os.path.abspath(bad)][1] == {}  # nothing kept
+    with pytest.raises(DecodeError) as early:
+        decode.load_linear(bad)
+    assert str(early.value) == str(plain.value)
+
+
+def test_the_pixel_budget_is_checked_before_the_unpack(write_scene, monkeypatch):
+    _, img, _ = write_scene()
+    monkeypatch.setattr(prefetch, "MAX_PIXELS", 100)
+    assert prefetch.start(img)
+    assert prefetch.take(img) is None
+
+
+@pytest.mark.parametrize("argv, started", [
+    (["measure", "{img}", "--regions", "{side}"], True),
+    (["measure", "--json", "{img}", "--auto"], True),
+    (["solve", "--ratio", "5"], False),
+    (["batch", "{img}", "-o", "r.csv"], False),
+    (["measure", "{img}", "--vignetting", "flat", "--flat", "{img2}"], False),  # which one?
+    (["measure", "missing.dng", "--auto"], False),
+    (["measure", "{side}", "--auto"], False),
+    ([], False),
+])
+def test_start_from_argv_only_for_one_raw_photo_of_measure(write_scene, argv, started):
+    _, img, side = write_scene()
+    _, img2, _ = write_scene(name="flat.dng")
+    argv = [a.format(img=img, side=side, img2=img2) for a in argv]
+    assert prefetch.start_from_argv(argv) is started
+    assert bool(prefetch._pending) is started
+
+
+def test_the_command_s_answer_is_the_in_process_answer(write_scene, tmp_path):
+    _, img, side = write_scene()
+    argv = ["measure", str(img), "--regions", str(side), "--json"]
+    proc = subprocess.run([sys.executable, "-m", "estimator", *argv], capture_output=True,
+                          text=True, cwd=tmp_path, check=True)
+    out = tmp_path / "inproc.json"
+    with open(out, "w") as fh:
+        assert cli.main(argv, out=fh) == 0
+    assert json.loads(proc.stdout) == json.loads(out.read_text())
+
+
+def test_the_command_reports_a_corrupt_photo_in_one_line(write_scene, tmp_path):
+    _, img, side = write_scene()
+    bad = tmp_path / "cut.dng"
+    bad.write_bytes(open(img, "rb").read()[:5000])
+    proc = subprocess.run([sys.executable, "-m", "estimator", "measure", str(bad), "--auto"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "cut.dng" in proc.stderr and "Traceback" not in proc.stderr
