@@ -30,7 +30,7 @@ from ._stats import (BlockIndex, blocked_var, blocked_var_rows, bounding_box, me
                      nearest_within)
 from .errors import RegionError
 from .illumination import fit_illumination
-from .tiles import region_values
+from .tiles import edge_strip_stats, region_tile_stats, region_values
 
 __all__ = ["ChannelEstimate", "Estimate", "EstimatorInput", "Estimator", "METHODS",
            "register", "estimate_mean", "estimate_median", "estimate_edge", "estimate_fit"]
@@ -90,6 +90,9 @@ class EstimatorInput:
         The BIC choice of surface on the coarse statistics.
     band : Band
         How channels combine into the measured value (:mod:`estimator.bands`).
+    edge_tile : int, optional
+        The edge method's tile when the statistics are at a coarser `tile` (large
+        regions): it then sums strips along the edge at this size itself.
     """
 
     image: object
@@ -103,6 +106,7 @@ class EstimatorInput:
     coarse_tiles: tuple
     illumination: object
     band: object
+    edge_tile: int | None = None
 
 
 @dataclass(frozen=True)
@@ -372,8 +376,16 @@ def _median_parts_raw(image, wm, tile):
     return centers, out
 
 
-def _edge_pairs(lit, shadow, tile, chans):
-    """Lit tiles facing the shadow and the nearest full shadow tile of each."""
+def _edge_reach(dmin, tile):
+    """How far from the shadow a lit tile still faces it: the row of tiles nearest it,
+    wider when a band keeps the regions apart (auto). [px]"""
+    return dmin + max(1.5 * tile, 0.25 * dmin)
+
+
+def _edge_pairs(lit, shadow, tile, chans, span_of=None):
+    """Lit tiles facing the shadow, the nearest full shadow tile of each, and their
+    smallest distance. `span_of`: the (lit, shadow) centres that tell the regions' extent
+    (default: the tiles')."""
     C = lit.sums.shape[0]
     full = tile * tile / max(C if C > 1 else 1, 1)
     # tiles at least three quarters full in every channel present (even precision)
@@ -383,23 +395,47 @@ def _edge_pairs(lit, shadow, tile, chans):
         raise RegionError("edge method: the regions have too few full tiles; use --method mean")
     sh_idx = np.flatnonzero(oks)
     lit_idx = np.flatnonzero(okl)
-
-    def reach_of(dmin):
-        # the row of lit tiles facing the shadow; wider when a band keeps them apart (auto)
-        return dmin + max(1.5 * tile, 0.25 * dmin)
-
-    dmin, pick, near = nearest_within(lit.centers[okl], shadow.centers[sh_idx], tile, reach_of)
+    dmin, pick, near = nearest_within(lit.centers[okl], shadow.centers[sh_idx], tile,
+                                      lambda d: _edge_reach(d, tile))
     if pick.size < 3:
         raise RegionError("edge method: fewer than 3 tile pairs face each other across the "
                           "shadow edge; draw the regions on both sides of one edge or use "
                           "--method mean")
-    (lo_l, hi_l), (lo_s, hi_s) = bounding_box(lit.centers), bounding_box(shadow.centers)
+    lit_c, shadow_c = span_of or (lit.centers, shadow.centers)
+    (lo_l, hi_l), (lo_s, hi_s) = bounding_box(lit_c), bounding_box(shadow_c)
     span = float((np.maximum(hi_l, hi_s) - np.minimum(lo_l, lo_s)).max()) + tile
     if dmin > max(8 * tile, 0.1 * span):  # far apart: they do not face one edge
         raise RegionError(f"edge method: the lit and shadow regions are {dmin:.0f} px "
                           "apart; they must face each other across the shadow edge "
                           "(or use --method mean)")
-    return lit_idx[pick], sh_idx[near]
+    return lit_idx[pick], sh_idx[near], dmin
+
+
+def _edge_tiles_and_pairs(inp, chans):
+    """(lit, shadow, tile, lit pairs, shadow pairs) of the edge method.
+
+    With `inp.edge_tile` the regions are summed at that size only in strips along
+    the edge: the strips hold every tile within reach of the other region, so the
+    pairs are those of the whole regions (checked; else the whole regions are summed).
+    """
+    if not inp.edge_tile:
+        li, si, _ = _edge_pairs(inp.lit_stats, inp.shadow_stats, inp.tile, chans)
+        return inp.lit_stats, inp.shadow_stats, inp.tile, li, si
+    tile = inp.edge_tile
+    span_of = (inp.lit_stats.centers, inp.shadow_stats.centers)
+    reach = 16.0 * tile
+    for _ in range(2):
+        lit, shadow = edge_strip_stats(inp.image, inp.lit, inp.shadow, tile, reach)
+        try:
+            li, si, dmin = _edge_pairs(lit, shadow, tile, chans, span_of)
+        except RegionError:
+            break  # the whole regions decide (and say why)
+        if _edge_reach(dmin, tile) <= reach:
+            return lit, shadow, tile, li, si
+        reach = _edge_reach(dmin, tile) + tile
+    lit, shadow = region_tile_stats(inp.image, inp.lit, tile), region_tile_stats(inp.image, inp.shadow, tile)
+    li, si, _ = _edge_pairs(lit, shadow, tile, chans)
+    return lit, shadow, tile, li, si
 
 
 def estimate_edge(inp):
@@ -409,9 +445,8 @@ def estimate_edge(inp):
     larger than a tile (mixed materials). Pairs that share a shadow tile are
     averaged, so the units are independent.
     """
-    lit, shadow, tile = inp.lit_stats, inp.shadow_stats, inp.tile
-    chans = _channels_present(lit, shadow)
-    li, si = _edge_pairs(lit, shadow, tile, chans)
+    chans = _channels_present(inp.lit_stats, inp.shadow_stats)
+    lit, shadow, tile, li, si = _edge_tiles_and_pairs(inp, chans)
     pair_logs, lit_means, shadow_means = [], [], []
     for c in chans:
         ml = lit.sums[c, li] / lit.counts[c, li]

@@ -125,6 +125,13 @@ class RatioMeasurement:
         }
 
 
+#: Regions at least this large are summed at the default tile, and the edge method's
+#: half-size tiles only in strips along the edge (4x fewer tiles to sum, merge and
+#: search; the same pairs). Smaller ones keep the half-size tiles everywhere, so a small
+#: region's tile count (the `few_pixels` flag) is unchanged.
+EDGE_STRIP_MIN_PIXELS = 1 << 20
+
+
 def region_stats(image, lit, shadow, tile):
     """Tile statistics of the lit and shadow regions (two threads: numpy releases the GIL).
 
@@ -254,8 +261,13 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     if image.is_mosaic and tile % image.cfa_period:
         raise RegionError(f"tile size {tile} must be a multiple of the CFA period")
     check_disjoint(lit, shadow)
+    edge_tile = None
     if stats is None:
-        tile = est.tile_size(tile, image.cfa_period)
+        fine = est.tile_size(tile, image.cfa_period)
+        if fine != tile and min(lit.count, shadow.count) >= EDGE_STRIP_MIN_PIXELS:
+            edge_tile = fine  # the method sums its fine tiles along the edge only
+        else:
+            tile = fine
         stats = region_stats(image, lit, shadow, tile)
     ls, ss = stats
     _check_usable(ls, ss)
@@ -264,7 +276,7 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     bnd = image_band(image, band)
     illum = fit_illumination(lc, sc, max(tile_lc, tile_sc), image.shape, weights=bnd.weights)
     inp = estimators.EstimatorInput(image, lit, shadow, ls, ss, tile, lc, sc, (tile_lc, tile_sc),
-                                    illum, bnd)
+                                    illum, bnd, edge_tile)
     result = est.function(inp)
     if not result.channels or not math.isfinite(result.log_ratio):
         raise RegionError("the shadow region has no positive signal (all at or below the "

@@ -18,6 +18,7 @@ from ._stats import MAD_TO_SD, median
 from .errors import RegionError
 
 __all__ = ["WindowMask", "TileStats", "check_disjoint", "window_tile_sums", "region_tile_stats",
+           "edge_strip", "edge_strip_stats",
            "noise_sigma", "region_values", "merge_grid", "coarsen", "texture", "block_stats",
            "MAX_COARSE_TILES"]
 
@@ -240,15 +241,63 @@ def _solid_value_sums(vals, wm, tile):
     return sums, cnt, _tile_centers(wm.y0, wm.x0, nty, ntx, tile), np.zeros(nty * ntx, np.int64)
 
 
-def region_tile_stats(image, wm, tile=16):
-    """Tile statistics of one region of a LinearImage (see :class:`TileStats`)."""
+def region_tile_stats(image, wm, tile=16, *, with_noise=True):
+    """Tile statistics of one region of a LinearImage (see :class:`TileStats`).
+
+    `with_noise=False` leaves the noise estimate out (NaN), for callers that only
+    need the sums.
+    """
     sums, cnt, centers, n_clipped = window_tile_sums(image, wm, tile)
     keep = cnt.sum(axis=0) > 0
     bad = image.window_invalid(wm.y0, wm.y1, wm.x0, wm.x1)
+    noise = noise_sigma(image, wm) if with_noise else float("nan")
     return TileStats(sums=sums[:, keep], counts=cnt[:, keep], centers=centers[keep],
-                     n_saturated=int(n_clipped.sum()), noise_sigma=noise_sigma(image, wm),
+                     n_saturated=int(n_clipped.sum()), noise_sigma=noise,
                      channel_names=tuple(image.channel_names),
                      n_invalid=0 if bad is None else int(np.count_nonzero(wm.mask & bad)))
+
+
+def edge_strip(wm, other, tile, reach):
+    """The whole tiles of region `wm` within `reach` px of region `other`'s tiles.
+
+    A WindowMask on `wm`'s own tile grid (whole tiles from its y0, x0; its last
+    partial tiles stay as they are), so each tile's sums are those of the whole
+    region's tiling; None when it would be all of `wm`. The strip holds every tile
+    whose centre is within `reach` of a tile centre of `other`.
+    """
+    def span(a0, a1, o0, o1):
+        n = -(-(a1 - a0) // tile)
+        o1 = o0 + -(-(o1 - o0) // tile) * tile  # the other's tile grid holds its centres
+        k0 = max(0, math.floor((o0 - reach - a0) / tile))
+        k1 = min(n, math.ceil((o1 + reach - a0) / tile))
+        return min(a1, a0 + k0 * tile), min(a1, a0 + max(k1, k0) * tile)
+
+    y0, y1 = span(wm.y0, wm.y1, other.y0, other.y1)
+    x0, x1 = span(wm.x0, wm.x1, other.x0, other.x1)
+    if (y0, y1, x0, x1) == (wm.y0, wm.y1, wm.x0, wm.x1):
+        return None
+    if y1 <= y0 or x1 <= x0:  # nothing within reach: an empty strip
+        y1, x1 = y0, x0
+    if wm.solid:
+        return WindowMask.rectangle(y0, y1, x0, x1)
+    return WindowMask(y0, y1, x0, x1, wm.mask[y0 - wm.y0:y1 - wm.y0, x0 - wm.x0:x1 - wm.x0])
+
+
+def edge_strip_stats(image, lit, shadow, tile, reach):
+    """(lit, shadow) TileStats of each region's :func:`edge_strip` facing the other.
+
+    Sums and counts only (no noise estimate): what the edge method pairs.
+    """
+    out = []
+    for wm, other in ((lit, shadow), (shadow, lit)):
+        strip = edge_strip(wm, other, tile, reach)
+        if strip is not None and strip.y1 == strip.y0:
+            C = len(image.channel_names)
+            out.append(TileStats(np.zeros((C, 0)), np.zeros((C, 0)), np.zeros((0, 2)), 0,
+                                 float("nan"), tuple(image.channel_names)))
+            continue
+        out.append(region_tile_stats(image, strip or wm, tile, with_noise=False))
+    return tuple(out)
 
 
 def noise_sigma(image, wm, size=192):
