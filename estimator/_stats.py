@@ -7,7 +7,8 @@ import numpy as np
 from .distributions import t_ppf
 
 __all__ = ["median", "bounding_box", "t_quantile", "cluster_var", "blocked_var", "blocked_var_rows", "BlockIndex",
-           "MIN_BLOCKS", "MAD_TO_SD", "nearest_distance", "grid_boundary", "nearest_within"]
+           "MIN_BLOCKS", "MAD_TO_SD", "nearest_distance", "grid_boundary", "nearest_within",
+           "grid_distance"]
 
 #: Median absolute deviation -> standard deviation for normal data: 1 / Phi^-1(3/4)
 #: (F. R. Hampel, J. Amer. Statist. Assoc. 69, 383 (1974), doi:10.1080/01621459.1974.10482962).
@@ -170,6 +171,41 @@ def grid_boundary(centers, pitch):
     occ[iy, ix] = True
     inner = occ[iy - 1, ix] & occ[iy + 1, ix] & occ[iy, ix - 1] & occ[iy, ix + 1]
     return np.flatnonzero(~inner)
+
+
+def grid_distance(points, others, pitch):
+    """``nearest_distance(points, others)[0]`` for `others` on a grid of pitch `pitch`.
+
+    A point outside the cells of the set's interior points (those with all four
+    neighbours) is nearer to a neighbour of any interior point than to it, so only
+    the boundary points can be its nearest; the few points inside such a cell are
+    compared with every point. The same numbers, from a tenth of the pairs for the
+    compact tile sets of a region.
+    """
+    points, others = np.asarray(points, float), np.asarray(others, float)
+    if others.shape[0] < 5 or points.shape[0] == 0:
+        return nearest_distance(points, others)[0]
+    lo = bounding_box(others)[0]
+    idx = np.rint((others - lo) / pitch).astype(np.int64) + 1  # exact: grid points
+    occ = np.zeros((int(idx[:, 0].max()) + 2, int(idx[:, 1].max()) + 2), bool)
+    iy, ix = idx[:, 0], idx[:, 1]
+    occ[iy, ix] = True
+    inner = occ[iy - 1, ix] & occ[iy + 1, ix] & occ[iy, ix - 1] & occ[iy, ix + 1]
+    dist = nearest_distance(points, others[~inner])[0]
+    interior = np.zeros_like(occ)
+    interior[iy[inner], ix[inner]] = True
+    # the cells each point lies in (two along an axis where it is on a cell's edge)
+    t = (points - lo) / pitch + 0.5
+    suspect = np.zeros(points.shape[0], bool)
+    for cy in (np.floor(t[:, 0]), np.ceil(t[:, 0]) - 1):
+        for cx in (np.floor(t[:, 1]), np.ceil(t[:, 1]) - 1):
+            ok = (cy >= 0) & (cy < occ.shape[0] - 1) & (cx >= 0) & (cx < occ.shape[1] - 1)
+            hit = np.zeros_like(ok)
+            hit[ok] = interior[cy[ok].astype(np.int64) + 1, cx[ok].astype(np.int64) + 1]
+            suspect |= hit
+    if suspect.any():
+        dist[suspect] = nearest_distance(points[suspect], others)[0]
+    return dist
 
 
 def bounding_box(points):

@@ -32,6 +32,7 @@ from multiprocessing.connection import wait as _wait_ready
 
 import numpy as np
 
+from . import prefetch
 from ._io import strict_json
 from .batch_report import (BatchSummary, ResultsFile, blank_row, combine, optional_module,
                            result_row, series_axis, sort_rows)
@@ -209,6 +210,21 @@ def measure_row(path, options=None):
 
 
 # ------------------------------------------------------------------ many photos
+def _measure_here(paths, options):
+    """measure_row of each path in this process, the next photo's LibRaw unpack running
+    in a thread meanwhile (:mod:`estimator.prefetch`: the GIL is released in it)."""
+    try:
+        for i, path in enumerate(paths):
+            if i + 1 < len(paths):
+                prefetch.start(paths[i + 1])
+            row = measure_row(path, options)
+            prefetch.discard(path)  # a photo that failed before its decode: let the unpack go
+            yield row
+    finally:  # stopped early (Ctrl-C, a closed generator): no handle left behind
+        for path in paths:
+            prefetch.discard(path)
+
+
 def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=False):
     """Yield one row per photo (see :func:`measure_row`) as the photos finish.
 
@@ -239,7 +255,7 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     if scheduler is not None:
         rows = _run_dask(paths, options, scheduler)
     elif workers <= 1:
-        rows = (measure_row(p, options) for p in paths)
+        rows = _measure_here(paths, options)
     else:
         rows = _run_local(paths, options, workers)
     with contextlib.closing(rows):

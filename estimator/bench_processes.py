@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 
 from . import synth, timing
+from .batch import BatchOptions, measure_many
 from .bench_bands import band_summary
 from .pipeline import measure_photo
 
@@ -58,6 +60,20 @@ def loop_row(folder, mp, n_photos):
 
     row = timing.in_process_loop([dng] * n_photos, lambda p: measure_photo(p, regions_file=side),
                                  decode)
+    # measure_many: the next photo unpacks while one is measured (distinct files, as a batch)
+    copies = [dng] + [os.path.join(folder, f"series_{k}.dng") for k in range(1, n_photos)]
+    for c in copies[1:]:
+        try:
+            os.link(dng, c)  # the same bytes under other names, without n copies on disk
+        except OSError:
+            shutil.copyfile(dng, c)
+    opts = BatchOptions(regions=side)
+    try:
+        row.update(timing.in_process_series(copies, lambda ps: list(measure_many(ps, opts)),
+                                            decode))
+    finally:
+        for c in copies[1:]:
+            os.remove(c)
     os.remove(dng)
     os.remove(side)
     return {"megapixels": mpx, **row}
@@ -80,7 +96,10 @@ def user_text(proc_rows, loop, band_tab):
                      f"{r['peak_rss_mib']:.0f} ({r['bare_peak_rss_mib']:.0f}) |")
     lines += ["", f"{loop['photos']} photos of {loop['megapixels']:g} MP in one process: "
               f"{loop['measure_seconds']:.3f} s per photo against {loop['decode_seconds']:.3f} s "
-              f"for an in-process bare decode ({loop['relative']:.2f}x, after the first).", "",
+              f"for an in-process bare decode ({loop['relative']:.2f}x, after the first); "
+              f"through `measure_many` (the next photo unpacked meanwhile) "
+              f"{loop['series_seconds']:.3f} s per photo against {loop['decodes_seconds']:.3f} s "
+              f"({loop['series_relative']:.2f}x).", "",
               "## The solid angle by band on clear-day spectral scenes", "",
               "| band | surfaces | scenes | mean abs error | max abs error | coverage | over 3% and not flagged coloured |",
               "|---|---|---:|---:|---:|---:|---:|"]

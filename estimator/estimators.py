@@ -511,7 +511,7 @@ def estimate_fit(inp):
     channels = []
     for c in _channels_present(ls, ss):
         fc = fit_illumination(inp.lit_coarse, inp.shadow_coarse, tile, inp.image.shape,
-                              surface=illum.surface, channel=c)
+                              surface=illum.surface, channel=c, pitches=inp.coarse_tiles)
         if fc is None:
             continue
         channels.append(ChannelEstimate(c, fc.log_ratio, fc.log_ratio_se ** 2, fc.dof,

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._stats import blocked_var, nearest_distance
+from ._stats import blocked_var, grid_distance, nearest_distance
 
 __all__ = ["SURFACES", "IlluminationFit", "fit_illumination", "tile_log_means"]
 
@@ -128,7 +128,7 @@ def _ols(X, y, centers, tile):
 
 
 def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
-                     edge_tiles=1.0, channel=None, weights=None):
+                     edge_tiles=1.0, channel=None, weights=None, pitches=None):
     """Fit the constant and gradient surfaces to tile log means; choose by BIC.
 
     Parameters
@@ -149,6 +149,10 @@ def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
         Fit one CFA channel instead of the channel average.
     weights : sequence of float, optional
         Fit a band's value (see :func:`tile_log_means`).
+    pitches : (float, float), optional
+        Tile pitch of the lit and of the shadow statistics, when each is a regular
+        grid: the distances to the other region are then found from its boundary
+        tiles (the same numbers, fewer pairs). [px]
 
     Returns
     -------
@@ -177,7 +181,10 @@ def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
     beta, var, resid, _, dof, _ = fits[chosen]
     const = fits["constant"]
     # penumbra check: residuals of the tiles nearest the other region
-    d_l, d_s = nearest_distance(cl, cs)[0], nearest_distance(cs, cl)[0]
+    if pitches is None:
+        d_l, d_s = nearest_distance(cl, cs)[0], nearest_distance(cs, cl)[0]
+    else:
+        d_l, d_s = grid_distance(cl, cs, pitches[1]), grid_distance(cs, cl, pitches[0])
     rl, rs = resid[: yl.size], resid[yl.size:]
     s_res = math.sqrt(max(float(resid @ resid) / max(dof, 1), 0.0))
 

@@ -274,7 +274,8 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     # the surface fit, the texture check and the mean need ~1500 tiles, not 40,000
     (lc, tile_lc), (sc, tile_sc) = coarsen(ls, tile), coarsen(ss, tile)
     bnd = image_band(image, band)
-    illum = fit_illumination(lc, sc, max(tile_lc, tile_sc), image.shape, weights=bnd.weights)
+    illum = fit_illumination(lc, sc, max(tile_lc, tile_sc), image.shape, weights=bnd.weights,
+                             pitches=(tile_lc, tile_sc))
     inp = estimators.EstimatorInput(image, lit, shadow, ls, ss, tile, lc, sc, (tile_lc, tile_sc),
                                     illum, bnd, edge_tile)
     result = est.function(inp)

@@ -5,7 +5,8 @@ can decode; LibRaw's unpack (~100 ms for 24 MP) releases the GIL, so the two
 can run side by side on two cores. The command's entry module (``__main__``)
 starts the unpack of the one RAW file named on its command line, and
 :func:`estimator.decode.load_linear` takes the unpacked handle instead of
-opening the file again.
+opening the file again. :func:`estimator.batch.measure_many` in one process
+unpacks the next photo while it measures the current one, the same way.
 
 The prefetch is only a head start: a file it cannot open, or one that
 changed on disk since, is decoded again the usual way, and the usual errors
@@ -20,7 +21,7 @@ import threading
 
 from .constants import MAX_PIXELS, RAW_EXTENSIONS
 
-__all__ = ["start", "take", "start_from_argv"]
+__all__ = ["start", "take", "discard", "start_from_argv"]
 
 #: Commands whose first RAW argument is decoded soon after start-up.
 COMMANDS = ("measure",)
@@ -92,6 +93,13 @@ def take(path):
         raw.close()
         return None
     return raw
+
+
+def discard(path):
+    """Drop a prefetch that will not be used (waits for its unpack, then closes it)."""
+    raw = take(path)
+    if raw is not None:
+        raw.close()
 
 
 def start_from_argv(argv):

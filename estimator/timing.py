@@ -16,8 +16,7 @@ import sys
 import time
 
 __all__ = ["bare_decode_command", "sunangle_command", "run_process", "run_process_usage",
-           "interleaved",
-           "in_process_loop"]
+           "interleaved", "in_process_loop", "in_process_series"]
 
 
 def bare_decode_command(path, python=None):
@@ -131,3 +130,30 @@ def in_process_loop(paths, measure, decode):
     return {"photos": len(paths), "measure_seconds": statistics.median(tm[1:] or tm),
             "decode_seconds": statistics.median(td[1:] or td),
             "relative": statistics.median(a / b for a, b in zip(tm[1:] or tm, td[1:] or td))}
+
+
+def in_process_series(paths, run, decode, repeats=3):
+    """Time of `run(paths)` (all photos, e.g. through measure_many) in one warm process
+    against the sum of `decode(path)` over them, alternating; medians of `repeats`.
+
+    Returns
+    -------
+    dict
+        ``photos, series_seconds, decodes_seconds`` (per photo) and ``series_relative``.
+    """
+    run(paths[:1])
+    decode(paths[0])
+    ts, td = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run(paths)
+        t1 = time.perf_counter()
+        for p in paths:
+            decode(p)
+        t2 = time.perf_counter()
+        ts.append(t1 - t0)
+        td.append(t2 - t1)
+    n = len(paths)
+    return {"photos": n, "series_seconds": statistics.median(ts) / n,
+            "decodes_seconds": statistics.median(td) / n,
+            "series_relative": statistics.median(a / b for a, b in zip(ts, td))}

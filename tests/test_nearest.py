@@ -47,3 +47,41 @@ def test_bounding_box_is_the_columns_min_and_max():
     p = np.random.default_rng(4).normal(size=(1001, 2)) * [3.0, 50.0]
     lo, hi = bounding_box(p)
     assert np.array_equal(lo, p.min(axis=0)) and np.array_equal(hi, p.max(axis=0))
+
+
+@pytest.mark.parametrize("offset", [0.0, 4.0, 3.0, 8.0, 12.5])
+def test_grid_distance_is_brute_force_on_any_grid_subset(offset):
+    """Shifted grids (offset = pitch/2 rounds half to even in the boundary's index), holes,
+    points inside the set's hull, and points that are the set's own interior points."""
+    from estimator._stats import grid_distance, nearest_distance
+    rng = np.random.default_rng(int(offset * 10))
+    pitch = 8.0
+    yy, xx = np.mgrid[0:40, 0:50]
+    grid = np.stack([offset + (yy.ravel() + 0.5) * pitch, offset + (xx.ravel() + 0.5) * pitch], 1)
+    for keep_fraction in (1.0, 0.97, 0.6):
+        keep = rng.random(grid.shape[0]) < keep_fraction
+        keep &= (abs(yy.ravel() - 20) < 15) & (abs(xx.ravel() - 25) < 18)
+        others = grid[keep]
+        pts = np.concatenate([grid[~keep][::3], others[::17],  # own points, interior too
+                              rng.uniform(-50, 450, (200, 2))])
+        want = nearest_distance(pts, others)[0]
+        got = grid_distance(pts, others, pitch)
+        assert np.array_equal(got, want)
+    assert (got == 0).sum() >= others[::17].shape[0]
+
+
+def test_fit_illumination_with_pitches_is_the_same_fit():
+    from estimator import synth
+    from estimator.illumination import fit_illumination
+    from estimator.tiles import coarsen, region_tile_stats
+    from conftest import mosaic_image, scene_masks
+    scene = synth.render_scene(synth.SceneSpec(width=640, height=480, edge_angle_rad=0.5,
+                                               texture="noise", vignetting=0.3))
+    img = mosaic_image(scene.counts, scene.camera)
+    lit, shadow = scene_masks(scene, img)
+    (lc, tl), (sc, ts) = (coarsen(region_tile_stats(img, lit, 4), 4),
+                          coarsen(region_tile_stats(img, shadow, 4), 4))
+    assert lc.n_tiles > 100 and sc.n_tiles > 100
+    a = fit_illumination(lc, sc, max(tl, ts), img.shape)
+    b = fit_illumination(lc, sc, max(tl, ts), img.shape, pitches=(tl, ts))
+    assert a == b

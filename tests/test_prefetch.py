@@ -125,3 +125,43 @@ def test_the_command_reports_a_corrupt_photo_in_one_line(write_scene, tmp_path):
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "cut.dng" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _photos(write_scene, n):
+    return [write_scene(synth_spec(seed), name=f"p{seed}.dng")[1] for seed in range(n)]
+
+
+def synth_spec(seed):
+    from estimator import synth
+    return synth.SceneSpec(width=256, height=192, seed=seed)
+
+
+def test_measure_many_unpacks_the_next_photo_and_gives_the_same_rows(write_scene, monkeypatch):
+    from estimator import batch
+    paths = [str(p) for p in _photos(write_scene, 4)]
+    os.remove(paths[2][:-4] + ".json")  # a photo without regions: an error row, no decode
+    handed = []
+    real_take = prefetch.take
+
+    def spy(path):
+        raw = real_take(path)
+        handed.append((os.path.basename(path), raw is not None))
+        return raw
+
+    monkeypatch.setattr(decode, "take_prefetched", spy)
+    rows = list(batch.measure_many(paths))
+    assert handed == [("p0.dng", False), ("p1.dng", True), ("p3.dng", True)]
+    assert [r["status"] for r in rows] == ["ok", "ok", "error", "ok"]
+    alone = [batch.measure_row(p) for p in paths]  # no prefetch: each decoded by itself
+    assert rows == alone
+    assert not prefetch._pending  # p2's unpack was let go
+
+
+def test_measure_many_stopped_early_leaves_no_unpack_behind(write_scene):
+    from estimator import batch
+    paths = [str(p) for p in _photos(write_scene, 3)]
+    rows = batch.measure_many(paths)
+    assert next(rows)["status"] == "ok"
+    assert prefetch._pending  # the second photo is being unpacked
+    rows.close()
+    assert not prefetch._pending

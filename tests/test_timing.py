@@ -41,3 +41,21 @@ def test_cpu_time_counts_the_work_not_the_waiting():
     assert cpu_b >= 0.3 and wall_b >= cpu_b * 0.9
     rows = timing.interleaved({"spin": spin}, sleep, repeats=1)
     assert rows[0]["cpu_relative_to_bare_decode"] > 1.2
+
+
+def test_series_times_every_photo_against_every_decode():
+    from estimator.timing import in_process_series
+    seen, decoded = [], []
+    row = in_process_series(["a", "b", "c"], lambda ps: seen.append(list(ps)), decoded.append,
+                            repeats=2)
+    assert seen == [["a"], ["a", "b", "c"], ["a", "b", "c"]]  # a warm-up, then whole series
+    assert decoded == ["a", "a", "b", "c", "a", "b", "c"]
+    assert row["photos"] == 3 and row["series_relative"] > 0
+
+
+def test_the_loop_bench_leaves_its_folder_as_it_found_it(tmp_path):
+    from estimator.bench_processes import loop_row
+    (tmp_path / "mine.txt").write_text("keep")
+    row = loop_row(tmp_path, 0.05, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+    assert row["photos"] == 3 and row["series_relative"] > 0 and row["relative"] > 0
