@@ -249,11 +249,11 @@ def region_tile_stats(image, wm, tile=16, *, with_noise=True):
     """
     sums, cnt, centers, n_clipped = window_tile_sums(image, wm, tile)
     keep = cnt.sum(axis=0) > 0
-    if not keep.all():  # (a rectangle with nothing clipped keeps every tile: no copies)
-        sums, cnt, centers = sums[:, keep], cnt[:, keep], centers[keep]
     bad = image.window_invalid(wm.y0, wm.y1, wm.x0, wm.x1)
     noise = noise_sigma(image, wm) if with_noise else float("nan")
-    return TileStats(sums=sums, counts=cnt, centers=centers,
+    # (the kept copies even when every tile is kept: their layout fixes the order of the
+    # sums, so the numbers stay those of earlier versions to the last digit)
+    return TileStats(sums=sums[:, keep], counts=cnt[:, keep], centers=centers[keep],
                      n_saturated=int(n_clipped.sum()), noise_sigma=noise,
                      channel_names=tuple(image.channel_names),
                      n_invalid=0 if bad is None else int(np.count_nonzero(wm.mask & bad)))
