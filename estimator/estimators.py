@@ -26,6 +26,7 @@ from typing import Callable
 
 import numpy as np
 
+from ._parallel import both
 from ._stats import (BlockIndex, blocked_var, blocked_var_rows, bounding_box, median,
                      nearest_within)
 from .errors import RegionError
@@ -315,8 +316,8 @@ def estimate_median(inp):
     """
     image, tile = inp.image, inp.tile
     fast = all(wm.is_solid for wm in (inp.lit, inp.shadow)) and image.has_raw_tile_sums(tile)
-    parts = [(_median_parts_raw if fast else _median_parts)(image, wm, tile)
-             for wm in (inp.lit, inp.shadow)]
+    parts = both(lambda wm: (_median_parts_raw if fast else _median_parts)(image, wm, tile),
+                 inp.lit, inp.shadow)
     (ctl, chan_l), (cts, chan_s) = parts
     index = (BlockIndex(ctl, tile), BlockIndex(cts, tile))
     chans = [c for c in range(len(image.channel_names)) if c in chan_l and c in chan_s]

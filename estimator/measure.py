@@ -10,12 +10,12 @@ degrees of freedom on the log ratio.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import estimators
+from ._parallel import both
 from ._stats import t_quantile
 from .bands import image_band
 from .errors import RegionError
@@ -133,27 +133,8 @@ EDGE_STRIP_MIN_PIXELS = 1 << 20
 
 
 def region_stats(image, lit, shadow, tile):
-    """Tile statistics of the lit and shadow regions (two threads: numpy releases the GIL).
-
-    A plain thread, not concurrent.futures: its import costs 7 ms of a measurement.
-    """
-    done = {}
-
-    def lit_stats():
-        try:
-            done["lit"] = region_tile_stats(image, lit, tile)
-        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
-            done["error"] = exc
-
-    worker = threading.Thread(target=lit_stats, name="lit-region", daemon=True)
-    worker.start()
-    try:
-        shadow_stats = region_tile_stats(image, shadow, tile)
-    finally:
-        worker.join()
-    if "error" in done:
-        raise done["error"]
-    return done["lit"], shadow_stats
+    """Tile statistics of the lit and shadow regions (in two threads)."""
+    return both(lambda wm: region_tile_stats(image, wm, tile), lit, shadow)
 
 
 def _interval(log_r, var, dof, confidence):

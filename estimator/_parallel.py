@@ -1,0 +1,32 @@
+"""Two regions at once: numpy releases the GIL in its array loops, so a second thread
+halves the time of a region pass on two cores."""
+
+from __future__ import annotations
+
+import threading
+
+__all__ = ["both"]
+
+
+def both(fn, a, b):
+    """``(fn(a), fn(b))`` with ``fn(a)`` in a second thread; its exception is re-raised here.
+
+    A plain thread, not concurrent.futures: that import costs 7 ms of a measurement.
+    """
+    done = {}
+
+    def first():
+        try:
+            done["value"] = fn(a)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            done["error"] = exc
+
+    worker = threading.Thread(target=first, name="region", daemon=True)
+    worker.start()
+    try:
+        second = fn(b)
+    finally:
+        worker.join()
+    if "error" in done:
+        raise done["error"]
+    return done["value"], second
