@@ -552,9 +552,28 @@ def main(argv=None, out=None):
         return EXIT_INTERNAL
 
 
+#: Commands whose process ends without the interpreter's teardown (see :func:`run`).
+QUICK_EXIT_COMMANDS = ("measure",)
+
+
 def run():  # console-script entry point
     quiet_native_stderr()
-    sys.exit(main())
+    code = main()
+    if sys.argv[1:2] and sys.argv[1] in QUICK_EXIT_COMMANDS and not os.environ.get("SUNANGLE_DEBUG"):
+        _quick_exit(code)
+    sys.exit(code)
+
+
+def _quick_exit(code):
+    """End the process now, without freeing every module and array (20-40 ms of a 0.3 s
+    measurement): `measure` has written its outputs whole and closed them, and holds
+    nothing an exit handler must release. Only the standard streams need a flush."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a stream that cannot take it: the normal exit reports
+        return
+    os._exit(code)
 
 
 if __name__ == "__main__":

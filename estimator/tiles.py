@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._parallel import both
 from ._stats import MAD_TO_SD, median
 from .errors import RegionError
 
@@ -425,7 +426,17 @@ def block_stats(image, block):
     n_clipped : (nby, nbx) int ndarray
     """
     nby, nbx = image.shape[0] // block, image.shape[1] // block
-    whole = WindowMask.rectangle(0, nby * block, 0, nbx * block)
-    sums, counts, _, n_clipped = window_tile_sums(image, whole, block)
+    if nby >= 2 and image.has_raw_tile_sums(block):
+        # the top and bottom halves in two threads: each block's sums are the same, and
+        # the halves' row-major blocks follow each other
+        mid = (nby // 2) * block
+        halves = both(lambda rows: window_tile_sums(
+            image, WindowMask.rectangle(rows[0], rows[1], 0, nbx * block), block),
+            (0, mid), (mid, nby * block))
+        sums, counts, _, n_clipped = (np.concatenate(parts, axis=-1 if k < 2 else 0)
+                                      for k, parts in enumerate(zip(*halves)))
+    else:
+        whole = WindowMask.rectangle(0, nby * block, 0, nbx * block)
+        sums, counts, _, n_clipped = window_tile_sums(image, whole, block)
     C = sums.shape[0]
     return sums.reshape(C, nby, nbx), counts.reshape(C, nby, nbx), n_clipped.reshape(nby, nbx)

@@ -99,7 +99,10 @@ def test_no_module_reads_another_modules_private_attributes():
         for node in ast.walk(tree):
             if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                     and not node.attr.startswith("__")
-                    and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+                    and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))
+                    # the standard library's documented exit without teardown
+                    and not (isinstance(node.value, ast.Name) and node.value.id == "os"
+                             and node.attr == "_exit")):
                 bad.append(f"{name}: .{node.attr} (line {node.lineno})")
     assert not bad, bad
 
