@@ -10,7 +10,7 @@ from conftest import mosaic_image as _image
 
 
 @pytest.mark.parametrize("h, w, block, clip", [(96, 128, 8, False), (98, 130, 4, True),
-                                               (34, 64, 8, True), (40, 36, 16, False)])
+                                               (34, 64, 8, True), (40, 36, 16, False), (56, 64, 8, True)])
 def test_block_stats_equal_one_pass_over_the_frame(h, w, block, clip):
     scene = synth.render_scene(synth.SceneSpec(width=w, height=h, texture="noise", seed=h))
     counts = scene.counts.copy()
