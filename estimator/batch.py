@@ -235,8 +235,7 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     options : BatchOptions, optional
     workers : int or None
         1: measure in this process; N > 1: N worker processes started with
-        ``spawn`` (at most one per photo); None: one per core, or this process on a
-        machine of two cores or fewer (:data:`IN_PROCESS_CORES`).
+        ``spawn`` (at most one per photo); None: one per core.
     scheduler : str or distributed.Client, optional
         Address of a Dask distributed scheduler (``tcp://host:port``), or a
         client of one; the photos are measured on its workers instead
@@ -271,19 +270,14 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
                 nxt += 1
 
 
-#: Cores up to which one process measures best (the default ``workers``): it keeps two
-#: cores busy (the next photo's unpack in a thread, the two regions in two), so on two
-#: cores worker processes only add their start-up (measured: docs/batch.md).
-IN_PROCESS_CORES = 2
-
-
 def _worker_count(workers, n_photos):
+    # default: one per core, even where one process would be as fast (two cores: it keeps
+    # both busy, docs/batch.md): a worker process is what makes a decoder crash one error row
     if workers is None:
         try:
-            cores = len(os.sched_getaffinity(0))
+            workers = len(os.sched_getaffinity(0))
         except AttributeError:  # not Linux
-            cores = os.cpu_count() or 1
-        workers = 1 if cores <= IN_PROCESS_CORES else cores
+            workers = os.cpu_count() or 1
     if workers < 1:
         raise BatchInputError(f"--workers must be at least 1, got {workers}")
     return max(1, min(int(workers), n_photos))
@@ -477,7 +471,7 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
         ``.csv``, ``.jsonl`` or ``.parquet`` (``estimator[parquet]``).
     options : BatchOptions, optional
     workers, scheduler
-        See :func:`measure_many` (default: one worker per core; this process on two cores).
+        See :func:`measure_many` (default: one worker per core).
     resume : bool
         Continue an existing RESULTS: photos with an ``ok`` row of the same
         path, size and mtime are skipped; error rows and rows of changed
@@ -603,8 +597,8 @@ def add_arguments(p):
                    help="regions of each photo: its same-stem .json (default; a synth sidecar "
                    "counts), auto, or one regions FILE for all photos (a fixed camera)")
     p.add_argument("--workers", type=_workers, metavar="N",
-                   help="local worker processes (default: one per core; on 2 cores or fewer, "
-                   "and with 1, the photos are measured in this process)")
+                   help="local worker processes (default: one per core; 1 measures in this "
+                   "process: on 2 cores as fast, but a decoder crash then stops the batch)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="measure on an existing Dask cluster, e.g. tcp://host:8786 "
                    "(estimator[dask]; its workers must see the same paths)")

@@ -372,11 +372,10 @@ def test_report_figure_and_json_summary(good, tmp_path, capsys):
     assert main(["batch", str(good), "-o", str(out), "--report", str(fig), "--resume"]) == 0
 
 
-@pytest.mark.parametrize("cores, photos, want", [(1, 9, 1), (2, 9, 1), (3, 9, 3), (8, 9, 8),
-                                                  (8, 3, 3)])
-def test_default_workers_one_process_up_to_two_cores(monkeypatch, cores, photos, want):
+@pytest.mark.parametrize("cores, photos, want", [(1, 9, 1), (2, 9, 2), (8, 9, 8), (8, 3, 3)])
+def test_default_workers_one_per_core_at_most_one_per_photo(monkeypatch, cores, photos, want):
     from estimator import batch
     monkeypatch.setattr(batch.os, "sched_getaffinity", lambda pid: set(range(cores)),
                         raising=False)
     assert batch._worker_count(None, photos) == want
-    assert batch._worker_count(2, photos) == min(2, photos)  # asked for: as asked
+    assert batch._worker_count(1, photos) == 1  # asked for: as asked
