@@ -173,38 +173,74 @@ def grid_boundary(centers, pitch):
     return np.flatnonzero(~inner)
 
 
-def grid_distance(points, others, pitch):
-    """``nearest_distance(points, others)[0]`` for `others` on a grid of pitch `pitch`.
+def _interior_cells(points, others, pitch):
+    """(interior, inside): which of the grid set `others` have all four neighbours, and
+    which `points` lie in (or on the edge of) the cell of such an interior point.
 
-    A point outside the cells of the set's interior points (those with all four
-    neighbours) is nearer to a neighbour of any interior point than to it, so only
-    the boundary points can be its nearest; the few points inside such a cell are
-    compared with every point. The same numbers, from a tenth of the pairs for the
-    compact tile sets of a region.
+    From a point outside those cells, a step from an interior point towards it is
+    strictly closer, so an interior point is never its nearest (not even tied); a point
+    inside one must be compared with every point of the set.
     """
-    points, others = np.asarray(points, float), np.asarray(others, float)
-    if others.shape[0] < 5 or points.shape[0] == 0:
-        return nearest_distance(points, others)[0]
     lo = bounding_box(others)[0]
     idx = np.rint((others - lo) / pitch).astype(np.int64) + 1  # exact: grid points
     occ = np.zeros((int(idx[:, 0].max()) + 2, int(idx[:, 1].max()) + 2), bool)
     iy, ix = idx[:, 0], idx[:, 1]
     occ[iy, ix] = True
     inner = occ[iy - 1, ix] & occ[iy + 1, ix] & occ[iy, ix - 1] & occ[iy, ix + 1]
-    dist = nearest_distance(points, others[~inner])[0]
     interior = np.zeros_like(occ)
     interior[iy[inner], ix[inner]] = True
     # the cells each point lies in (two along an axis where it is on a cell's edge)
     t = (points - lo) / pitch + 0.5
-    suspect = np.zeros(points.shape[0], bool)
+    inside = np.zeros(points.shape[0], bool)
     for cy in (np.floor(t[:, 0]), np.ceil(t[:, 0]) - 1):
         for cx in (np.floor(t[:, 1]), np.ceil(t[:, 1]) - 1):
             ok = (cy >= 0) & (cy < occ.shape[0] - 1) & (cx >= 0) & (cx < occ.shape[1] - 1)
             hit = np.zeros_like(ok)
             hit[ok] = interior[cy[ok].astype(np.int64) + 1, cx[ok].astype(np.int64) + 1]
-            suspect |= hit
-    if suspect.any():
-        dist[suspect] = nearest_distance(points[suspect], others)[0]
+            inside |= hit
+    return inner, inside
+
+
+def _nearest_in_neighbourhood(points, others, pitch):
+    """``nearest_distance(points, others)`` for points inside an interior cell of the grid
+    set `others` (:func:`_interior_cells`), from the 4 x 4 cells around each.
+
+    Such a point is within pitch/sqrt(2) of its cell's grid point, so its nearest (and
+    every point tied with it) lies in those cells; ties go to the lowest index, as
+    np.argmin's, and the distances are computed as nearest_distance computes them.
+    """
+    lo = bounding_box(others)[0]
+    idx = np.rint((others - lo) / pitch).astype(np.int64) + 2  # margin of 2 cells
+    owner = np.full((int(idx[:, 0].max()) + 4, int(idx[:, 1].max()) + 4), -1, np.int64)
+    owner[idx[:, 0], idx[:, 1]] = np.arange(others.shape[0])
+    base = np.floor((points - lo) / pitch).astype(np.int64) + 1  # 2 cells: -1 .. +2
+    off = np.arange(4)
+    cy = np.clip(base[:, 0, None] + off, 0, owner.shape[0] - 1)
+    cx = np.clip(base[:, 1, None] + off, 0, owner.shape[1] - 1)
+    cand = owner[cy[:, :, None], cx[:, None, :]].reshape(points.shape[0], -1)
+    o = others[np.maximum(cand, 0)]
+    d2 = (points[:, None, 0] - o[:, :, 0]) ** 2 + (points[:, None, 1] - o[:, :, 1]) ** 2
+    d2[cand < 0] = np.inf
+    best = d2.min(axis=1)
+    near = np.where(d2 == best[:, None], cand, np.iinfo(np.int64).max).min(axis=1)
+    return np.sqrt(best), near
+
+
+def grid_distance(points, others, pitch):
+    """``nearest_distance(points, others)[0]`` for `others` on a grid of pitch `pitch`.
+
+    Only the set's boundary points can be the nearest of a point outside the cells of
+    its interior points (:func:`_interior_cells`); the few points inside such a cell are
+    compared with every point. The same numbers, from a tenth of the pairs for the
+    compact tile sets of a region.
+    """
+    points, others = np.asarray(points, float), np.asarray(others, float)
+    if others.shape[0] < 5 or points.shape[0] == 0:
+        return nearest_distance(points, others)[0]
+    inner, inside = _interior_cells(points, others, pitch)
+    dist = nearest_distance(points, others[~inner])[0]
+    if inside.any():
+        dist[inside] = _nearest_in_neighbourhood(points[inside], others, pitch)[0]
     return dist
 
 
@@ -251,27 +287,41 @@ def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
         dist, near = nearest_distance(points, others)
         pick = np.flatnonzero(dist <= reach_of(dist.min()))
         return float(dist.min()), pick, near[pick]
-    edge = grid_boundary(others, pitch)
+    inner, inside = _interior_cells(points, others, pitch)
+    edge = np.flatnonzero(~inner)
     lo, hi = bounding_box(others)
     # distance to the set's bounding box: a lower bound of the distance to the set
     gap = np.maximum(np.maximum(lo - points, points - hi), 0.0)
     bound = np.hypot(gap[:, 0], gap[:, 1])
+    # points inside an interior point's cell: their nearest may be any point of the set
+    d_in, near_in = (_nearest_in_neighbourhood(points[inside], others, pitch)
+                     if inside.any() else (np.empty(0), np.empty(0, np.int64)))
     # the exact minimum: the point of smallest bound gives an upper bound u of it; a point
     # nearer than u has bound <= u, and its nearest boundary point lies within u of it
     u = float(nearest_distance(points[[int(np.argmin(bound))]], others[edge])[0][0])
-    sel = bound <= u
-    edge_u = _within_box(others, edge, points[sel], u)
-    dmin = float(nearest_distance(points[sel], others[edge_u], brute_force_limit=budget)[0].min())
+    sel = (bound <= u) & ~inside
+    dmin = float(d_in.min(initial=np.inf))
+    if sel.any():
+        edge_u = _within_box(others, edge, points[sel], u)
+        dmin = min(dmin, float(nearest_distance(points[sel], others[edge_u],
+                                                brute_force_limit=budget)[0].min()))
     reach = reach_of(dmin)
-    cand = np.flatnonzero(bound <= reach)
+    cand = np.flatnonzero((bound <= reach) & ~inside)
     # only boundary points within reach of the candidates can be the nearest of one that
     # counts (their order, hence ties, unchanged)
-    edge = _within_box(others, edge, points[cand], reach)
-    if cand.size * edge.size > budget:
+    edge = _within_box(others, edge, points[cand], reach) if cand.size else edge[:0]
+    if cand.size == 0:
+        dist, near = np.empty(0), np.empty(0, np.int64)
+    elif cand.size * edge.size > budget:
         from scipy.spatial import cKDTree  # lazy: only for sets a grid search cannot bound
         dist, near = cKDTree(others).query(points[cand])
     else:
         dist, near_edge = nearest_distance(points[cand], others[edge], brute_force_limit=budget)
         near = edge[near_edge]
+    # with the points inside interior cells, in the order of `points`
+    cand = np.concatenate([cand, np.flatnonzero(inside)])
+    dist, near = np.concatenate([dist, d_in]), np.concatenate([near, near_in])
+    order = np.argsort(cand, kind="stable")
+    cand, dist, near = cand[order], dist[order], near[order]
     keep = dist <= reach_of(dmin)
     return dmin, cand[keep], near[keep]

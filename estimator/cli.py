@@ -569,8 +569,9 @@ def _quick_exit(code):
     measurement): `measure` has written its outputs whole and closed them, and holds
     nothing an exit handler must release. Only the standard streams need a flush."""
     try:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:  # (a closed descriptor: Python's stream is None)
+                stream.flush()
     except (OSError, ValueError):  # a stream that cannot take it: the normal exit reports
         return
     os._exit(code)

@@ -31,7 +31,7 @@ from ._stats import (BlockIndex, blocked_var, blocked_var_rows, bounding_box, me
                      nearest_within)
 from .errors import RegionError
 from .illumination import fit_illumination
-from .tiles import edge_strip_stats, region_tile_stats, region_values
+from .tiles import edge_strip_stats, fine_tile_box, region_tile_stats, region_values
 
 __all__ = ["ChannelEstimate", "Estimate", "EstimatorInput", "Estimator", "METHODS",
            "register", "estimate_mean", "estimate_median", "estimate_edge", "estimate_fit"]
@@ -383,10 +383,10 @@ def _edge_reach(dmin, tile):
     return dmin + max(1.5 * tile, 0.25 * dmin)
 
 
-def _edge_pairs(lit, shadow, tile, chans, span_of=None):
+def _edge_pairs(lit, shadow, tile, chans, boxes=None):
     """Lit tiles facing the shadow, the nearest full shadow tile of each, and their
-    smallest distance. `span_of`: the (lit, shadow) centres that tell the regions' extent
-    (default: the tiles')."""
+    smallest distance. `boxes`: the ((lo, hi) lit, (lo, hi) shadow) corners of the whole
+    regions' tile centres, when the tiles are strips of them (default: the tiles')."""
     C = lit.sums.shape[0]
     full = tile * tile / max(C if C > 1 else 1, 1)
     # tiles at least three quarters full in every channel present (even precision)
@@ -402,8 +402,7 @@ def _edge_pairs(lit, shadow, tile, chans, span_of=None):
         raise RegionError("edge method: fewer than 3 tile pairs face each other across the "
                           "shadow edge; draw the regions on both sides of one edge or use "
                           "--method mean")
-    lit_c, shadow_c = span_of or (lit.centers, shadow.centers)
-    (lo_l, hi_l), (lo_s, hi_s) = bounding_box(lit_c), bounding_box(shadow_c)
+    (lo_l, hi_l), (lo_s, hi_s) = boxes or (bounding_box(lit.centers), bounding_box(shadow.centers))
     span = float((np.maximum(hi_l, hi_s) - np.minimum(lo_l, lo_s)).max()) + tile
     if dmin > max(8 * tile, 0.1 * span):  # far apart: they do not face one edge
         raise RegionError(f"edge method: the lit and shadow regions are {dmin:.0f} px "
@@ -423,12 +422,14 @@ def _edge_tiles_and_pairs(inp, chans):
         li, si, _ = _edge_pairs(inp.lit_stats, inp.shadow_stats, inp.tile, chans)
         return inp.lit_stats, inp.shadow_stats, inp.tile, li, si
     tile = inp.edge_tile
-    span_of = (inp.lit_stats.centers, inp.shadow_stats.centers)
+    # the whole regions' extent at this tile size (for the far-apart test), exactly
+    boxes = (fine_tile_box(inp.image, inp.lit, inp.lit_stats, tile),
+             fine_tile_box(inp.image, inp.shadow, inp.shadow_stats, tile))
     reach = 16.0 * tile
     for _ in range(2):
         lit, shadow = edge_strip_stats(inp.image, inp.lit, inp.shadow, tile, reach)
         try:
-            li, si, dmin = _edge_pairs(lit, shadow, tile, chans, span_of)
+            li, si, dmin = _edge_pairs(lit, shadow, tile, chans, boxes)
         except RegionError:
             break  # the whole regions decide (and say why)
         if _edge_reach(dmin, tile) <= reach:

@@ -245,7 +245,7 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     edge_tile = None
     if stats is None:
         fine = est.tile_size(tile, image.cfa_period)
-        if fine != tile and min(lit.count, shadow.count) >= EDGE_STRIP_MIN_PIXELS:
+        if 2 * fine == tile and min(lit.count, shadow.count) >= EDGE_STRIP_MIN_PIXELS:
             edge_tile = fine  # the method sums its fine tiles along the edge only
         else:
             tile = fine

@@ -9,8 +9,8 @@ opening the file again. :func:`estimator.batch.measure_many` in one process
 unpacks the next photo while it measures the current one, the same way.
 
 The prefetch is only a head start: a file it cannot open, or one that
-changed on disk since, is decoded again the usual way, and the usual errors
-come from there. It reads nothing the decode would not (the same pixel budget
+changed on disk since (device, inode, size, mtime or ctime), is decoded again
+the usual way, and the usual errors come from there. It reads nothing the decode would not (the same pixel budget
 is checked from the header first), and it imports only ``rawpy``.
 """
 
@@ -30,8 +30,9 @@ _pending = {}  # absolute path -> (thread, result box)
 
 
 def _identity(path):
+    # ctime too: a rewrite in place that restores the mtime (cp -p, rsync -t, tar) moves it
     st = os.stat(path)
-    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns
 
 
 def _unpack(path, box):
@@ -66,7 +67,10 @@ def start(path):
     box = {}
     thread = threading.Thread(target=_unpack, args=(path, box), name="raw-prefetch",
                               daemon=True)
-    thread.start()
+    try:
+        thread.start()
+    except RuntimeError:  # no thread to be had (a process or memory limit): no head start
+        return False
     _pending[path] = (thread, box)
     return True
 
@@ -75,7 +79,7 @@ def take(path):
     """The unpacked ``rawpy.RawPy`` of `path` if :func:`start` prefetched it, else None.
 
     Waits for the unpack to finish. Each prefetch is handed out once; None when it
-    failed or the file changed since it was read (size, mtime or inode).
+    failed or the file changed since it was read (device, inode, size, mtime, ctime).
     """
     entry = _pending.pop(os.path.abspath(os.fspath(path)), None)
     if entry is None:

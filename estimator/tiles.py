@@ -15,11 +15,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ._parallel import both
-from ._stats import MAD_TO_SD, median
+from ._stats import MAD_TO_SD, bounding_box, median
 from .errors import RegionError
 
 __all__ = ["WindowMask", "TileStats", "check_disjoint", "window_tile_sums", "region_tile_stats",
-           "edge_strip", "edge_strip_stats",
+           "edge_strip", "edge_strip_stats", "fine_tile_box",
            "noise_sigma", "region_values", "merge_grid", "coarsen", "texture", "block_stats",
            "MAX_COARSE_TILES"]
 
@@ -284,6 +284,35 @@ def edge_strip(wm, other, tile, reach):
     if wm.solid:
         return WindowMask.rectangle(y0, y1, x0, x1)
     return WindowMask(y0, y1, x0, x1, wm.mask[y0 - wm.y0:y1 - wm.y0, x0 - wm.x0:x1 - wm.x0])
+
+
+def fine_tile_box(image, wm, coarse, tile):
+    """(lo, hi) corners of the centres of region `wm`'s tiles at `tile` px that hold pixels,
+    from its TileStats `coarse` at 2 * `tile` px (the same origin) and four thin bands.
+
+    The extreme fine rows and columns lie in the extreme coarse ones, as the first or
+    the second half of them: a band of `tile` px at each of the four edges tells which.
+    """
+    lo, hi = bounding_box(coarse.centers)
+    ends = (wm.y1, wm.x1)
+    for axis in (0, 1):
+        first = int(lo[axis] - tile)  # the first pixel of the first coarse line
+        lo[axis] += -tile / 2 if _band_counts(image, wm, axis, first, first + tile) else tile / 2
+        second = int(hi[axis])  # the second half of the last coarse line
+        end = min(second + tile, ends[axis])
+        has = second < end and _band_counts(image, wm, axis, second, end)
+        hi[axis] += tile / 2 if has else -tile / 2
+    return lo, hi
+
+
+def _band_counts(image, wm, axis, b0, b1):
+    """Whether region `wm` has a counted (unclipped, valid) pixel in rows (axis 0) or
+    columns (axis 1) b0 .. b1 of the data."""
+    if axis == 0:
+        sub = WindowMask(b0, b1, wm.x0, wm.x1, wm.mask[b0 - wm.y0:b1 - wm.y0], wm.solid)
+    else:
+        sub = WindowMask(wm.y0, wm.y1, b0, b1, wm.mask[:, b0 - wm.x0:b1 - wm.x0], wm.solid)
+    return bool(window_tile_sums(image, sub, 2)[1].sum() > 0)
 
 
 def edge_strip_stats(image, lit, shadow, tile, reach):

@@ -170,3 +170,47 @@ def test_small_regions_keep_half_size_tiles_everywhere():
     full = measure_ratio(img, lit, shadow, "mean", tile=8)
     assert m.n_lit == full.n_lit  # the few_pixels flag counts the same (half-size) tiles
     assert ("few_pixels" in m.flag_names) == ("few_pixels" in full.flag_names)
+
+
+def test_fine_tile_box_is_the_whole_regions_fine_tiles_box():
+    """The far-apart test's extent: exactly that of the half-size tiles holding pixels, also
+    when the first rows are clipped, a region's size is odd modulo the tile, or it is a mask."""
+    from estimator._stats import bounding_box
+    from estimator.tiles import fine_tile_box, region_tile_stats
+    rng = np.random.default_rng(11)
+    scene = synth.render_scene(synth.SceneSpec(width=320, height=256, seed=2))
+    for trial in range(60):
+        counts = scene.counts.copy()
+        y0, x0 = (int(v) for v in rng.integers(0, 60, 2))
+        y1, x1 = y0 + int(rng.integers(20, 190)), x0 + int(rng.integers(20, 250))
+        if trial % 3 == 0:  # clipped bands at the region's edges
+            counts[y0:y0 + int(rng.integers(1, 12)), :] = scene.camera.white_level
+            counts[:, x1 - int(rng.integers(1, 12)):x1] = scene.camera.white_level
+        img = _image(counts, scene.camera)
+        if trial % 2:
+            wm = WindowMask.rectangle(y0, y1, x0, x1)
+        else:
+            mask = rng.random((y1 - y0, x1 - x0)) < 0.02  # sparse: edge tiles often empty
+            mask[rng.integers(0, y1 - y0), :] = True
+            wm = WindowMask(y0, y1, x0, x1, mask)
+        coarse = region_tile_stats(img, wm, 16)
+        fine = region_tile_stats(img, wm, 8)
+        if not coarse.n_tiles:
+            continue
+        lo, hi = fine_tile_box(img, wm, coarse, 8)
+        want_lo, want_hi = bounding_box(fine.centers)
+        assert np.array_equal(lo, want_lo) and np.array_equal(hi, want_hi), trial
+
+
+def test_strips_refuse_far_regions_at_the_whole_regions_threshold(monkeypatch):
+    # the far-apart threshold (0.1 x the regions' span) between the 16 px and the 8 px
+    # tiles' spans (top rows clipped, an odd height): the strips use the 8 px one too
+    scene, _ = _rect_image(seed=3, h=1106, w=600)
+    c = scene.counts.copy()
+    c[0:8, :] = scene.camera.white_level
+    c[:, 263:263 + 85] = scene.camera.white_level  # the lit side's first tiles clipped
+    img = _image(c, scene.camera)
+    strips, whole = _both(monkeypatch, img, WindowMask.rectangle(0, 1105, 263, 600),
+                          WindowMask.rectangle(0, 1105, 0, 250))
+    assert isinstance(whole, str) and "apart" in whole
+    assert strips == whole

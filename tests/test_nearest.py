@@ -85,3 +85,29 @@ def test_fit_illumination_with_pitches_is_the_same_fit():
     a = fit_illumination(lc, sc, max(tl, ts), img.shape)
     b = fit_illumination(lc, sc, max(tl, ts), img.shape, pitches=(tl, ts))
     assert a == b
+
+
+def test_nearest_within_points_inside_the_set_and_ties_as_brute_force():
+    """Lit tiles in holes of a shadow grid, on cell corners (four-way ties) and inside the
+    cells of interior tiles: the same minimum, picks and first nearest as brute force."""
+    from estimator._stats import nearest_distance
+    gy, gx = np.mgrid[0:120, 0:120]
+    shadow = np.stack([(gy.ravel() + 0.5) * 8, (gx.ravel() + 0.5) * 8], 1)
+    holes = ((gy.ravel() % 9 == 4) & (gx.ravel() % 9 == 4))
+    shadow = shadow[~holes]
+    specks = np.stack([(gy.ravel()[holes] + 1.0) * 8, (gx.ravel()[holes] + 1.0) * 8], 1)  # corners
+    inner = np.array([[60.5 * 8 + 3, 60.5 * 8 + 3], [30.5 * 8 - 4, 31.5 * 8 + 4]])  # in interior cells
+    far = np.stack([np.full(200, 2000.0), np.arange(200) * 8.0], 1)
+    pts = np.concatenate([specks, inner, far])
+    assert pts.shape[0] * shadow.shape[0] > 4_000_000  # the grid path
+
+    def reach_of(d):
+        return d + max(12.0, 0.25 * d)
+
+    dmin, picked, near = nearest_within(pts, shadow, 8, reach_of)
+    dist, first = nearest_distance(pts, shadow, brute_force_limit=10**12)
+    assert dmin == dist.min()
+    assert np.array_equal(picked, np.flatnonzero(dist <= reach_of(dist.min())))
+    assert np.array_equal(near, first[picked])
+    from estimator._stats import grid_distance
+    assert np.array_equal(grid_distance(pts, shadow, 8), dist)

@@ -165,3 +165,47 @@ def test_measure_many_stopped_early_leaves_no_unpack_behind(write_scene):
     assert prefetch._pending  # the second photo is being unpacked
     rows.close()
     assert not prefetch._pending
+
+
+def test_a_rewrite_in_place_with_the_mtime_restored_is_decoded_again(write_scene, tmp_path):
+    from estimator import synth
+    _, img, _ = write_scene()
+    other = synth.render_scene(synth.SceneSpec(width=256, height=192, seed=42), synth.CameraSpec())
+    kept, _ = synth.write_scene(other, tmp_path / "other.dng")
+    new = open(kept, "rb").read()
+    assert len(new) == os.path.getsize(img)  # the same size, as a re-export gives
+    st = os.stat(img)
+    assert prefetch.start(img)
+    prefetch._pending[os.path.abspath(img)][0].join()
+    with open(img, "r+b") as fh:  # the same inode
+        fh.write(new)
+    os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns))  # cp -p, rsync -t: mtime restored
+    np.testing.assert_array_equal(decode.load_linear(img).counts, decode.load_linear(kept).counts)
+
+
+def test_no_thread_to_be_had_is_no_head_start(write_scene, monkeypatch):
+    import threading
+    _, img, _ = write_scene()
+
+    def refuse(self):
+        raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(threading.Thread, "start", refuse)
+    assert prefetch.start(img) is False
+    assert not prefetch._pending
+    assert decode.load_linear(img).counts is not None
+
+
+def test_closed_standard_streams_keep_the_exit_code(write_scene, tmp_path):
+    _, img, side = write_scene()
+    base = [sys.executable, "-m", "estimator", "measure", str(img), "--regions", str(side)]
+    no_out = subprocess.run(base, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path, close_fds=True)
+    assert no_out.returncode == 0
+    closed_out = subprocess.run(" ".join(f"'{a}'" for a in base) + " >&-", shell=True,
+                                stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    assert closed_out.returncode == 2 and closed_out.stderr.count("\n") == 1
+    assert "Traceback" not in closed_out.stderr
+    closed_err = subprocess.run(" ".join(f"'{a}'" for a in base) + " 2>&-", shell=True,
+                                stdout=subprocess.PIPE, text=True, cwd=tmp_path)
+    assert closed_err.returncode == 0 and "solid angle" in closed_err.stdout.lower()
