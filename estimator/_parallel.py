@@ -5,19 +5,25 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
+
 __all__ = ["both"]
 
 
 def both(fn, a, b):
     """``(fn(a), fn(b))`` with ``fn(a)`` in a second thread; its exception is re-raised here.
 
+    The second thread computes under the caller's numpy error state (``np.errstate``).
+
     A plain thread, not concurrent.futures: that import costs 7 ms of a measurement.
     """
     done = {}
+    errors = np.geterr()  # numpy's error state is per thread (a context variable)
 
     def first():
         try:
-            done["value"] = fn(a)
+            with np.errstate(**errors):
+                done["value"] = fn(a)
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             done["error"] = exc
 
