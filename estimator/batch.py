@@ -20,25 +20,23 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import glob
-import multiprocessing
 import os
 import signal
 import sys
 import warnings
 from dataclasses import dataclass, field
-from multiprocessing.connection import wait as _wait_ready
 
 import numpy as np
 
 from . import prefetch
+from .batch_workers import keep_freed_memory, run_local
 from ._io import strict_json
 from .batch_report import (BatchSummary, ResultsFile, blank_row, combine, optional_module,
                            result_row, series_axis, sort_rows)
 from .constants import TEXTBOOK_LUMINANCE_RATIO
 from .decode import OIIO_EXTENSIONS, RAW_EXTENSIONS
-from .errors import EstimatorError, RegionError
+from .errors import BatchInputError, EstimatorError, RegionError
 from .model import SceneInputs
 from .pipeline import measure_photo
 from .regions import load_regions_file
@@ -51,10 +49,6 @@ __all__ = ["BatchOptions", "BatchSummary", "PHOTO_EXTENSIONS", "find_photos", "m
 PHOTO_EXTENSIONS = frozenset(RAW_EXTENSIONS | OIIO_EXTENSIONS)
 #: Ways to find a photo's regions besides one regions FILE for all.
 REGION_SOURCES = ("sidecar", "auto")
-
-
-class BatchInputError(EstimatorError):
-    """The batch's inputs or options cannot be used (exit 2)."""
 
 
 # ------------------------------------------------------------------ inputs
@@ -257,7 +251,7 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     elif workers <= 1:
         rows = _measure_here(paths, options)
     else:
-        rows = _run_local(paths, options, workers)
+        rows = run_local(paths, options, workers, measure_row)
     with contextlib.closing(rows):
         if not ordered:
             yield from rows
@@ -281,130 +275,6 @@ def _worker_count(workers, n_photos):
     if workers < 1:
         raise BatchInputError(f"--workers must be at least 1, got {workers}")
     return max(1, min(int(workers), n_photos))
-
-
-def keep_freed_memory():
-    """Let glibc's malloc keep freed big buffers for the next photo (Linux only).
-
-    Each 24 MP photo allocates buffers of ~50 MB (LibRaw's raw data, the
-    normalised values); above glibc's mmap threshold (32 MB at most) each one
-    is a fresh mapping that the kernel zero-fills page by page, about 25 ms a
-    photo. With the thresholds raised the memory of one photo is reused for the
-    next. For the command's process and its workers only: a library user's
-    process keeps its own allocator settings. Returns True when applied.
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # not glibc
-        return False
-    m_trim_threshold, m_mmap_threshold, limit = -1, -3, 1 << 30
-    return bool(mallopt(m_mmap_threshold, limit)) and bool(mallopt(m_trim_threshold, limit))
-
-
-def _worker_main(conn, options):
-    """A worker process: measure the paths it is sent until it is sent None."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    keep_freed_memory()
-    conn.send("ready")  # the imports worked: from now on a death is the photo's
-    while True:
-        try:
-            path = conn.recv()
-        except (EOFError, OSError):
-            return
-        if path is None:
-            return
-        conn.send(measure_row(path, options))
-
-
-@contextlib.contextmanager
-def _one_thread_per_worker():
-    """Spawned workers inherit the environment: no BLAS thread pool in each of them."""
-    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    old = {k: os.environ.get(k) for k in names}
-    for k in names:
-        os.environ.setdefault(k, "1")
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-
-
-def _run_local(paths, options, workers):
-    """Rows from `workers` spawned processes, one photo at a time each (see measure_many)."""
-    ctx = multiprocessing.get_context("spawn")
-    todo = list(reversed(paths))
-    busy = {}  # connection -> [process, path being measured or None, started]
-
-    def start():
-        here, there = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(there, options), daemon=True,
-                           name="sunangle-batch-worker")
-        with _one_thread_per_worker():
-            proc.start()
-        there.close()
-        busy[here] = [proc, None, False]
-        feed(here)
-
-    def feed(conn):
-        path = todo.pop() if todo else None
-        busy[conn][1] = path
-        with contextlib.suppress(OSError):
-            conn.send(path)
-        if path is None:
-            retire(conn)
-
-    def retire(conn):
-        proc = busy.pop(conn)[0]
-        proc.join(timeout=5)
-        if proc.is_alive():
-            proc.kill()
-        conn.close()
-
-    try:
-        for _ in range(workers):
-            start()
-        while busy:
-            sentinels = {slot[0].sentinel: conn for conn, slot in busy.items()}
-            for ready in _wait_ready(list(busy) + list(sentinels)):
-                conn = sentinels.get(ready, ready)
-                if conn not in busy:
-                    continue
-                row = None
-                with contextlib.suppress(EOFError, OSError):
-                    if conn.poll():
-                        row = conn.recv()
-                proc, path, started = busy[conn]
-                if row == "ready":
-                    busy[conn][2] = True
-                elif row is not None:
-                    feed(conn)  # the next photo first: the worker never waits for the writer
-                    yield row
-                elif not proc.is_alive():  # died without an answer
-                    retire(conn)
-                    if not started:
-                        raise BatchInputError(
-                            f"a worker process could not start (exit code {proc.exitcode}); "
-                            "spawn needs an importable main module (not a script read from "
-                            "stdin): run from a file, or use --workers 1")
-                    if path is not None:
-                        yield blank_row(path, error=_died(path, proc.exitcode))
-                    if todo:
-                        start()
-    finally:
-        for conn, (proc, *_) in list(busy.items()):
-            proc.kill()
-            proc.join(timeout=5)
-            conn.close()
-
-
-def _died(path, code):
-    how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-    return (f"{path}: the worker measuring this photo died ({how}); the file may crash the "
-            "decoder: check it with sunangle measure")
 
 
 def dask_client(address, timeout="10s"):

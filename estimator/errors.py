@@ -6,6 +6,7 @@ message on one line and exits with code 2.
 
 __all__ = [
     "EstimatorError",
+    "BatchInputError",
     "InputValueError",
     "NoSunSignalError",
     "DecodeError",
@@ -63,3 +64,7 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum):
         super().__init__(signum)
         self.signum = signum
+
+
+class BatchInputError(EstimatorError):
+    """The batch's inputs or options cannot be used (exit 2)."""

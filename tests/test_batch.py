@@ -379,3 +379,25 @@ def test_default_workers_one_per_core_at_most_one_per_photo(monkeypatch, cores, 
                         raising=False)
     assert batch._worker_count(None, photos) == want
     assert batch._worker_count(1, photos) == 1  # asked for: as asked
+
+
+def _crashes_while_p03_unpacks(path, options):
+    """measure_row, except that the worker dies while p03.dng is being unpacked ahead (a
+    decoder crash in the prefetch thread) or measured: it kills the photo measured beside it."""
+    from estimator import prefetch
+    if path.endswith("p03.dng") or any(p.endswith("p03.dng") for p in prefetch._pending):
+        os._exit(9)
+    return measure_row(path, options)
+
+
+@pytest.mark.parametrize("workers", [1, 2])  # 1: p03 dies unpacking beside p02
+def test_a_crash_beside_the_photo_in_flight_costs_only_its_own_row(good, workers):
+    from estimator.batch_workers import run_local
+    paths, _ = find_photos([good])
+    rows = {os.path.basename(r["path"]): r
+            for r in run_local(paths, BatchOptions(), workers, _crashes_while_p03_unpacks)}
+    assert len(rows) == N_GOOD
+    assert "died (exit code 9)" in rows["p03.dng"]["error"]
+    assert all(r["status"] == "ok" for k, r in rows.items() if k != "p03.dng")
+    alone = {os.path.basename(r["path"]): r for r in measure_many(paths)}
+    assert all(rows[k] == alone[k] for k in rows if k != "p03.dng")  # the same numbers
