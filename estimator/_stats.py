@@ -150,6 +150,7 @@ def nearest_distance(points, others, chunk=2048, brute_force_limit=4_000_000):
         return cKDTree(others).query(points)
     dist = np.empty(points.shape[0])
     index = np.empty(points.shape[0], np.int64)
+    chunk = max(1, min(chunk, 4_000_000 // max(others.shape[0], 1)))  # <= 32 MB of pairs
     for i in range(0, points.shape[0], chunk):
         p = points[i:i + chunk]
         d2 = ((p[:, None, 0] - others[None, :, 0]) ** 2 + (p[:, None, 1] - others[None, :, 1]) ** 2)
@@ -189,11 +190,13 @@ def _interior_cells(points, others, pitch):
     inner = occ[iy - 1, ix] & occ[iy + 1, ix] & occ[iy, ix - 1] & occ[iy, ix + 1]
     interior = np.zeros_like(occ)
     interior[iy[inner], ix[inner]] = True
-    # the cells each point lies in (two along an axis where it is on a cell's edge)
+    # the cells each point lies in, two along an axis where it is on (or, within rounding,
+    # near) a cell's edge: cell i holds t in [i, i + 1]
     t = (points - lo) / pitch + 0.5
+    tol = 1e-9  # [cells] far above float rounding, far below any real offset
     inside = np.zeros(points.shape[0], bool)
-    for cy in (np.floor(t[:, 0]), np.ceil(t[:, 0]) - 1):
-        for cx in (np.floor(t[:, 1]), np.ceil(t[:, 1]) - 1):
+    for cy in (np.floor(t[:, 0] + tol), np.ceil(t[:, 0] - tol) - 1):
+        for cx in (np.floor(t[:, 1] + tol), np.ceil(t[:, 1] - tol) - 1):
             ok = (cy >= 0) & (cy < occ.shape[0] - 1) & (cx >= 0) & (cx < occ.shape[1] - 1)
             hit = np.zeros_like(ok)
             hit[ok] = interior[cy[ok].astype(np.int64) + 1, cx[ok].astype(np.int64) + 1]
@@ -211,8 +214,10 @@ def _nearest_in_neighbourhood(points, others, pitch):
     """
     lo = bounding_box(others)[0]
     idx = np.rint((others - lo) / pitch).astype(np.int64) + 2  # margin of 2 cells
-    owner = np.full((int(idx[:, 0].max()) + 4, int(idx[:, 1].max()) + 4), -1, np.int64)
-    owner[idx[:, 0], idx[:, 1]] = np.arange(others.shape[0])
+    top = np.iinfo(np.int64).max
+    owner = np.full((int(idx[:, 0].max()) + 4, int(idx[:, 1].max()) + 4), top, np.int64)
+    np.minimum.at(owner, (idx[:, 0], idx[:, 1]), np.arange(others.shape[0]))  # repeats: lowest
+    owner[owner == top] = -1
     base = np.floor((points - lo) / pitch).astype(np.int64) + 1  # 2 cells: -1 .. +2
     off = np.arange(4)
     cy = np.clip(base[:, 0, None] + off, 0, owner.shape[0] - 1)
@@ -238,7 +243,7 @@ def grid_distance(points, others, pitch):
     if others.shape[0] < 5 or points.shape[0] == 0:
         return nearest_distance(points, others)[0]
     inner, inside = _interior_cells(points, others, pitch)
-    dist = nearest_distance(points, others[~inner])[0]
+    dist = nearest_distance(points, others[~inner], brute_force_limit=np.inf)[0]
     if inside.any():
         dist[inside] = _nearest_in_neighbourhood(points[inside], others, pitch)[0]
     return dist
@@ -262,7 +267,7 @@ def _within_box(others, idx, points, margin):
     return idx[np.all((o >= lo) & (o <= hi), axis=1)]
 
 
-def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
+def nearest_within(points, others, pitch, reach_of):
     """Points within reach of a grid set: the smallest distance and who is near whom.
 
     Parameters
@@ -304,7 +309,7 @@ def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
     if sel.any():
         edge_u = _within_box(others, edge, points[sel], u)
         dmin = min(dmin, float(nearest_distance(points[sel], others[edge_u],
-                                                brute_force_limit=budget)[0].min()))
+                                                brute_force_limit=np.inf)[0].min()))
     reach = reach_of(dmin)
     cand = np.flatnonzero((bound <= reach) & ~inside)
     # only boundary points within reach of the candidates can be the nearest of one that
@@ -312,11 +317,8 @@ def nearest_within(points, others, pitch, reach_of, budget=20_000_000):
     edge = _within_box(others, edge, points[cand], reach) if cand.size else edge[:0]
     if cand.size == 0:
         dist, near = np.empty(0), np.empty(0, np.int64)
-    elif cand.size * edge.size > budget:
-        from scipy.spatial import cKDTree  # lazy: only for sets a grid search cannot bound
-        dist, near = cKDTree(others).query(points[cand])
-    else:
-        dist, near_edge = nearest_distance(points[cand], others[edge], brute_force_limit=budget)
+    else:  # brute force, however many pairs: a KD-tree breaks ties its own way
+        dist, near_edge = nearest_distance(points[cand], others[edge], brute_force_limit=np.inf)
         near = edge[near_edge]
     # with the points inside interior cells, in the order of `points`
     cand = np.concatenate([cand, np.flatnonzero(inside)])

@@ -95,7 +95,8 @@ def run_local(paths, options, workers, measure):
     """Rows of ``measure(path, options)`` from `workers` spawned processes, as they finish."""
     ctx = multiprocessing.get_context("spawn")
     todo = collections.deque((p, False) for p in paths)  # (path, suspect)
-    busy = {}  # connection -> [process, [(path, suspect) in flight], started]
+    busy = {}  # connection -> [process, [(path, suspect) in flight], started, closing]
+    leaving = []  # retired workers, exiting
 
     def start():
         here, there = ctx.Pipe()
@@ -104,31 +105,31 @@ def run_local(paths, options, workers, measure):
         with _one_thread_per_worker():
             proc.start()
         there.close()
-        busy[here] = [proc, [], False]
+        busy[here] = [proc, [], False, False]
         feed(here)
 
     def feed(conn):
-        flight = busy[conn][1]
+        slot = busy[conn]
+        flight = slot[1]
         # up to LOOKAHEAD photos; a suspect only to an idle worker, and alone
-        while (todo and len(flight) < LOOKAHEAD and not any(s for _, s in flight)
-               and not (todo[0][1] and flight)):
+        while (not slot[3] and todo and len(flight) < LOOKAHEAD
+               and not any(s for _, s in flight) and not (todo[0][1] and flight)):
             flight.append(todo.popleft())
             with contextlib.suppress(OSError):
                 conn.send(flight[-1][0])
-        if not flight and not todo:
+        if not todo and not slot[3]:  # nothing left: "stop" is its next photo, at once
+            slot[3] = True
             with contextlib.suppress(OSError):
                 conn.send(None)
+        if slot[3] and not flight:
             retire(conn)
 
-    def retire(conn):
-        proc = busy.pop(conn)[0]
-        proc.join(timeout=5)
-        if proc.is_alive():
-            proc.kill()
+    def retire(conn):  # (joined at the end: an exiting worker's teardown takes ~40 ms)
+        leaving.append(busy.pop(conn)[0])
         conn.close()
 
     def died(conn):
-        proc, flight, started = busy[conn]
+        proc, flight, started, _ = busy[conn]
         retire(conn)
         if not started:
             raise BatchInputError(
@@ -143,7 +144,7 @@ def run_local(paths, options, workers, measure):
         if todo:
             start()
         for other in list(busy):  # idle workers waiting for a suspect to be free
-            if not busy[other][1]:
+            if other in busy and not busy[other][1] and not busy[other][3]:
                 feed(other)
         return rows
 
@@ -173,6 +174,11 @@ def run_local(paths, options, workers, measure):
             proc.kill()
             proc.join(timeout=5)
             conn.close()
+        for proc in leaving:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(timeout=5)
 
 
 def _died(path, code):

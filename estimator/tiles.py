@@ -297,7 +297,8 @@ def fine_tile_box(image, wm, coarse, tile):
     ends = (wm.y1, wm.x1)
     for axis in (0, 1):
         first = int(lo[axis] - tile)  # the first pixel of the first coarse line
-        lo[axis] += -tile / 2 if _band_counts(image, wm, axis, first, first + tile) else tile / 2
+        has = _band_counts(image, wm, axis, first, min(first + tile, ends[axis]))
+        lo[axis] += -tile / 2 if has else tile / 2
         second = int(hi[axis])  # the second half of the last coarse line
         end = min(second + tile, ends[axis])
         has = second < end and _band_counts(image, wm, axis, second, end)

@@ -214,3 +214,23 @@ def test_strips_refuse_far_regions_at_the_whole_regions_threshold(monkeypatch):
                           WindowMask.rectangle(0, 1105, 0, 250))
     assert isinstance(whole, str) and "apart" in whole
     assert strips == whole
+
+
+@pytest.mark.parametrize("rows, clipped_rows, solid", [(6, 0, False), (22, 16, False),
+                                                      (6, 0, True), (21, 0, False)])
+def test_fine_tile_box_of_a_region_shorter_than_a_tile_line(rows, clipped_rows, solid):
+    """Counted pixels only in a last coarse line shorter than a fine tile (a thin mask
+    region, or one clipped above): the bands stay inside the region."""
+    from estimator._stats import bounding_box
+    from estimator.image import LinearImage
+    from estimator.tiles import fine_tile_box, region_tile_stats
+    vals = np.full((64, 64), 0.2, np.float32)
+    sat = np.zeros(vals.shape, bool)
+    sat[10:10 + clipped_rows, :] = True
+    img = LinearImage.from_values(vals, saturated=sat)
+    mask = np.ones((rows, 40), bool)
+    mask[0, 0] = mask[-1, -1] = False
+    wm = WindowMask.rectangle(10, 10 + rows, 0, 40) if solid else WindowMask(10, 10 + rows, 0, 40, mask)
+    lo, hi = fine_tile_box(img, wm, region_tile_stats(img, wm, 16, with_noise=False), 8)
+    want = bounding_box(region_tile_stats(img, wm, 8, with_noise=False).centers)
+    assert np.array_equal(lo, want[0]) and np.array_equal(hi, want[1])

@@ -111,3 +111,33 @@ def test_nearest_within_points_inside_the_set_and_ties_as_brute_force():
     assert np.array_equal(near, first[picked])
     from estimator._stats import grid_distance
     assert np.array_equal(grid_distance(pts, shadow, 8), dist)
+
+
+@pytest.mark.parametrize("pitch, offset, repeats", [(8.0, 0.0, True), (5.906883575642698, 0.37, False),
+                                                    (0.8045, -3.3, True)])
+def test_grid_searches_on_inexact_grids_and_repeated_points_as_brute_force(pitch, offset, repeats):
+    """Pitches and offsets that are not exact floats (points on cell edges round either
+    way), and a set that holds some points twice (ties: the lowest index)."""
+    from estimator._stats import grid_distance, nearest_distance
+    rng = np.random.default_rng(int(pitch * 100))
+    gy, gx = np.mgrid[0:70, 0:70]
+    keep = rng.random(gy.size) > 0.15
+    others = np.stack([offset + (gy.ravel() + 0.5) * pitch, offset + (gx.ravel() + 0.5) * pitch],
+                      1)[keep]
+    if repeats:
+        others = np.concatenate([others, others[rng.integers(0, len(others), 40)]])
+    lo, hi = others.min(0), others.max(0)
+    on_edges = others[rng.integers(0, len(others), 600)] + pitch * rng.choice(
+        [-0.5, 0.0, 0.5], (600, 2))
+    pts = np.concatenate([on_edges, rng.uniform(lo - 3 * pitch, hi + 3 * pitch, (1000, 2))])
+    assert pts.shape[0] * others.shape[0] > 4_000_000
+
+    def reach_of(d):
+        return d + max(1.5 * pitch, 0.25 * d)
+
+    dist, first = nearest_distance(pts, others, brute_force_limit=10**12)
+    assert np.array_equal(grid_distance(pts, others, pitch), dist)
+    dmin, picked, near = nearest_within(pts, others, pitch, reach_of)
+    assert dmin == dist.min()
+    assert np.array_equal(picked, np.flatnonzero(dist <= reach_of(dist.min())))
+    assert np.array_equal(near, first[picked])

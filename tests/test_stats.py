@@ -73,8 +73,7 @@ def test_histogram_median_and_density_equal_the_array_versions():
         assert sample.density() == _median_density(values)
 
 
-@pytest.mark.parametrize("budget", [20_000_000, 0])  # the grid search, then its KD-tree fallback
-def test_nearest_within_a_grid_set_matches_brute_force(budget):
+def test_nearest_within_a_grid_set_matches_brute_force():
     """Two facing rectangles of tiles (pitch 8) plus a ragged shadow edge: more than the
     brute-force limit of pairs, so the boundary search runs."""
     from estimator._stats import nearest_within
@@ -89,7 +88,7 @@ def test_nearest_within_a_grid_set_matches_brute_force(budget):
     def reach_of(d):
         return d + 12.0
 
-    dmin, picked, near = nearest_within(lit, shadow, 8, reach_of, budget=budget)
+    dmin, picked, near = nearest_within(lit, shadow, 8, reach_of)
     full = np.sqrt(((lit[:, None, :] - shadow[None, :, :]) ** 2).sum(-1))
     best = full.min(axis=1)
     assert dmin == pytest.approx(best.min(), rel=1e-12)
