@@ -7,7 +7,7 @@ import numpy as np
 from .distributions import t_ppf
 
 __all__ = ["median", "bounding_box", "t_quantile", "cluster_var", "blocked_var", "blocked_var_rows", "BlockIndex",
-           "MIN_BLOCKS", "MAD_TO_SD", "nearest_distance", "grid_boundary", "nearest_within",
+           "MIN_BLOCKS", "MAD_TO_SD", "nearest_distance", "nearest_within",
            "grid_distance"]
 
 #: Median absolute deviation -> standard deviation for normal data: 1 / Phi^-1(3/4)
@@ -157,21 +157,6 @@ def nearest_distance(points, others, chunk=2048, brute_force_limit=4_000_000):
         index[i:i + chunk] = np.argmin(d2, axis=1)
         dist[i:i + chunk] = np.sqrt(d2[np.arange(p.shape[0]), index[i:i + chunk]])
     return dist, index
-
-
-def grid_boundary(centers, pitch):
-    """Indices of the points of a regular grid (pitch `pitch`) with a 4-neighbour missing.
-
-    The nearest point of a grid set to any point outside it is on this boundary:
-    from an interior point a step towards the outside point is strictly closer.
-    """
-    iy = np.rint(centers[:, 0] / pitch - 0.5).astype(np.int64)
-    ix = np.rint(centers[:, 1] / pitch - 0.5).astype(np.int64)
-    iy, ix = iy - iy.min() + 1, ix - ix.min() + 1
-    occ = np.zeros((iy.max() + 2, ix.max() + 2), bool)
-    occ[iy, ix] = True
-    inner = occ[iy - 1, ix] & occ[iy + 1, ix] & occ[iy, ix - 1] & occ[iy, ix + 1]
-    return np.flatnonzero(~inner)
 
 
 def _interior_cells(points, others, pitch):
