@@ -118,8 +118,10 @@ def _check_pixel_budget(path, width, height, channels=1):
 def _load_raw(path, mode, band="luminance"):
     import rawpy  # lazy: EXR/TIFF users and `solve` need no LibRaw
 
+    raw = take_prefetched(path)  # unpacked while the program loaded (estimator.prefetch)
     try:
-        raw = take_prefetched(path) or rawpy.imread(path)
+        if raw is None:
+            raw = rawpy.imread(path)
     except rawpy.LibRawError as exc:
         raise _rawpy_error(path, exc) from None
     except OSError as exc:

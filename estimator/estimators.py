@@ -435,7 +435,8 @@ def _edge_tiles_and_pairs(inp, chans):
         if _edge_reach(dmin, tile) <= reach:
             return lit, shadow, tile, li, si
         reach = _edge_reach(dmin, tile) + tile
-    lit, shadow = region_tile_stats(inp.image, inp.lit, tile), region_tile_stats(inp.image, inp.shadow, tile)
+    lit, shadow = (region_tile_stats(inp.image, wm, tile, with_noise=False)
+                   for wm in (inp.lit, inp.shadow))
     li, si, _ = _edge_pairs(lit, shadow, tile, chans)
     return lit, shadow, tile, li, si
 
