@@ -22,7 +22,6 @@ import argparse
 import contextlib
 import glob
 import os
-import signal
 import sys
 import warnings
 from dataclasses import dataclass, field

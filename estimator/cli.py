@@ -559,7 +559,8 @@ QUICK_EXIT_COMMANDS = ("measure",)
 def run():  # console-script entry point
     quiet_native_stderr()
     code = main()
-    if sys.argv[1:2] and sys.argv[1] in QUICK_EXIT_COMMANDS and not os.environ.get("SUNANGLE_DEBUG"):
+    quick = sys.argv[1:2] and sys.argv[1] in QUICK_EXIT_COMMANDS
+    if quick and not os.environ.get("SUNANGLE_DEBUG"):
         _quick_exit(code)
     sys.exit(code)
 

@@ -10,8 +10,9 @@ unpacks the next photo while it measures the current one, the same way.
 
 The prefetch is only a head start: a file it cannot open, or one that
 changed on disk since (device, inode, size, mtime or ctime), is decoded again
-the usual way, and the usual errors come from there. It reads nothing the decode would not (the same pixel budget
-is checked from the header first), and it imports only ``rawpy``.
+the usual way, and the usual errors come from there. It reads nothing the
+decode would not (the same pixel budget is checked from the header first), and
+it imports only ``rawpy``.
 """
 
 from __future__ import annotations
