@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from estimator import spectral as sp  # noqa: E402
+from estimator.colour import spectral as sp  # noqa: E402
 
 ZENITHS_DEG = np.arange(0.0, 71.0, 10.0)
 TURBIDITIES = (0.05, 0.1, 0.2, 0.3, 0.5)
@@ -140,7 +140,7 @@ def main(argv=None):
     ap.add_argument("--json", type=Path, help="also write the summary numbers to this file")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    import colour  # the spectral extra: needed by estimator.spectral anyway
+    import colour  # the spectral extra: needed by estimator.colour.spectral anyway
     wl = sp.WAVELENGTHS_NM
     direct, diffuse, meta = daylight_ensemble(wl)
     refl, names, groups = surface_set(wl)

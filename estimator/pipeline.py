@@ -5,16 +5,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field, replace
 
-from . import estimators
-from .bands import BANDS
+from .colour.bands import BANDS
 from .constants import TEXTBOOK_LUMINANCE_RATIO
-from .decode import exiv2_metadata, load_linear
 from .errors import EstimatorError, RegionError
-from .flags import implausible, imprecise
-from .measure import measure_ratio
-from .model import SceneInputs, choose_scene_model, resolve_scene_model, solve
-from .regions import find_regions, load_regions_file, to_window_mask
+from .io.decode import exiv2_metadata, load_linear
+from .measure import estimators
+from .measure.flags import implausible, imprecise
+from .measure.ratio import measure_ratio
+from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
+from .scene.model import SceneInputs, choose_scene_model, resolve_scene_model, solve
 
 __all__ = ["PhotoResult", "measure_photo", "measure_image"]
 
@@ -70,7 +70,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     image : LinearImage
     lit, shadow : WindowMask
     method : str
-        A name in :data:`estimator.estimators.METHODS`.
+        A name in :data:`estimator.measure.estimators.METHODS`.
     luminance_ratio, luminance_ratio_ci : float, (float, float)
         K and its interval. [unitless]
     model : SceneModel, optional
@@ -82,10 +82,10 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     truth : dict, optional
         A synthetic scene's truth, carried into the result.
     band : str
-        What the ratio is of (see :mod:`estimator.bands`).
+        What the ratio is of (see :mod:`estimator.colour.bands`).
     penumbra : dict, optional
         ``occluder_height_m``, ``ground_scale_m_per_px`` and optionally ``blur_px``:
-        fit the penumbra for the sun's size without K (:mod:`estimator.geometry`).
+        fit the penumbra for the sun's size without K (:mod:`estimator.penumbra.geometry`).
     """
     model = model or choose_scene_model()
     est = estimators.get(method)
@@ -107,7 +107,9 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     meas = replace(meas, flags=meas.flags + tuple(imprecise(stat)) + tuple(implausible(sol)))
     geo = None
     if penumbra:
-        from .geometry import geometric_estimate  # optional feature: loaded when asked for
+        from .penumbra.geometry import (
+            geometric_estimate,  # optional feature: loaded when asked for
+        )
         geo = geometric_estimate(image, lit, shadow, meas, sol, model, **penumbra)
         meas = replace(meas, flags=meas.flags + geo.flags)
     return PhotoResult(image=image, measurement=meas, estimate=sol, region_source=region_source,
@@ -131,18 +133,18 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     auto : bool
         Find the regions automatically.
     method : str
-        A name in :data:`estimator.estimators.METHODS`.
+        A name in :data:`estimator.measure.estimators.METHODS`.
     mode : {'mosaic', 'rgb', 'half'}, optional
-        RAW decode mode (see :func:`estimator.decode.load_linear`).
+        RAW decode mode (see :func:`estimator.io.decode.load_linear`).
     luminance_ratio, luminance_ratio_ci : float, (float, float)
         K and its interval. [unitless]
     scene : SceneInputs
-        What the user says about the scene; see :func:`estimator.model.resolve_scene_model`.
+        What the user says about the scene; see :func:`estimator.scene.model.resolve_scene_model`.
     assume_linear, assume_srgb : bool
-        See :func:`estimator.decode.load_linear`.
+        See :func:`estimator.io.decode.load_linear`.
     band : str
         What the ratio is of: ``luminance`` (default), ``green``, ``red``, ``blue`` or
-        ``channels`` (see :mod:`estimator.bands`).
+        ``channels`` (see :mod:`estimator.colour.bands`).
     vignetting : {'none', 'flat', 'lensfun', 'auto'}
         Vignetting correction: a flat-field frame (`flat`), the lens's lensfun profile
         from the photo's metadata, or ``auto`` (the profile when lensfun knows the lens).
@@ -220,7 +222,10 @@ def vignetting_gain(image, vignetting, flat=None):
     """(gain or None, what was used) for a photo: a flat frame's gain, the lens profile, none."""
     if vignetting == "none":
         return None, "none"
-    from .vignetting import flat_gain_map, lensfun_profile  # optional feature, as geometry
+    from .lens.vignetting import (  # optional feature, as geometry
+        flat_gain_map,
+        lensfun_profile,
+    )
     if vignetting == "flat":
         f = load_linear(flat, image.mode if image.mode != "linear" else None)
         vals, sat, _ = f.window(0, f.shape[0], 0, f.shape[1])

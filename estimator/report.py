@@ -14,11 +14,15 @@ import textwrap
 
 import numpy as np
 
-from ._io import atomic_path
-from .constants import (FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR,
-                        TEXTBOOK_LUMINANCE_RATIO)
+from .constants import (
+    FIGURE_FORMATS,
+    SUN_ANGULAR_DIAMETER_RAD,
+    SUN_SOLID_ANGLE_SR,
+    TEXTBOOK_LUMINANCE_RATIO,
+)
 from .errors import EstimatorError
-from .penumbra import edge_profile
+from .io.atomic import atomic_path
+from .penumbra.profile import edge_profile
 
 __all__ = ["measurement_figure", "pitfall_figure", "speed_accuracy_figure", "stability_figure",
            "save_figure", "pyplot", "COLORS"]
@@ -470,7 +474,7 @@ def series_figure(rows, combined=None, used=(), axis=None):
     Parameters
     ----------
     rows : list of dict
-        RESULTS rows (:data:`estimator.batch_report.COLUMNS`).
+        RESULTS rows (:data:`estimator.batch.results.COLUMNS`).
     combined : dict, optional
         ``Combined.to_dict()`` of the series: drawn as a band with its summary as title.
     used : iterable of str

@@ -16,9 +16,9 @@ matplotlib.use("Agg")
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-from estimator import synth  # noqa: E402
-from estimator.image import LinearImage, Metadata  # noqa: E402
-from estimator.regions import parse_region_list, to_window_mask  # noqa: E402
+from estimator.io.image import LinearImage, Metadata  # noqa: E402
+from estimator.measure.regions import parse_region_list, to_window_mask  # noqa: E402
+from estimator.synth import scenes as synth  # noqa: E402
 
 REALDATA = Path(os.environ.get("ESTIMATOR_REALDATA",
                                Path(__file__).resolve().parents[2] / "shared" / "realdata"))

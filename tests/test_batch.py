@@ -12,11 +12,23 @@ from pathlib import Path
 
 import pytest
 
-from estimator import synth
-from estimator.batch import BatchOptions, find_photos, measure_many, measure_row, run_batch
-from estimator.batch_report import (COLUMNS, P_CONSISTENT, blank_row, combine, normalize,
-                                    read_results)
-from estimator.cli import main
+from estimator.batch.results import (
+    COLUMNS,
+    P_CONSISTENT,
+    blank_row,
+    combine,
+    normalize,
+    read_results,
+)
+from estimator.batch.run import (
+    BatchOptions,
+    find_photos,
+    measure_many,
+    measure_row,
+    run_batch,
+)
+from estimator.cli.command import main
+from estimator.synth import scenes as synth
 
 N_GOOD = 6
 
@@ -354,7 +366,7 @@ def test_photos_that_disagree_are_said_to_and_the_error_grows():
 
 
 def test_the_combined_path_imports_no_scipy_stats():
-    code = ("import sys; from estimator import batch; from estimator.batch_report import combine;"
+    code = ("import sys; from estimator.batch import run as batch; from estimator.batch.results import combine;"
             "assert 'scipy.stats' not in sys.modules, 'scipy.stats imported'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
@@ -374,7 +386,7 @@ def test_report_figure_and_json_summary(good, tmp_path, capsys):
 
 @pytest.mark.parametrize("cores, photos, want", [(1, 9, 1), (2, 9, 2), (8, 9, 8), (8, 3, 3)])
 def test_default_workers_one_per_core_at_most_one_per_photo(monkeypatch, cores, photos, want):
-    from estimator import batch
+    from estimator.batch import run as batch
     monkeypatch.setattr(batch.os, "sched_getaffinity", lambda pid: set(range(cores)),
                         raising=False)
     assert batch._worker_count(None, photos) == want
@@ -384,7 +396,7 @@ def test_default_workers_one_per_core_at_most_one_per_photo(monkeypatch, cores, 
 def _crashes_while_p03_unpacks(path, options):
     """measure_row, except that the worker dies while p03.dng is being unpacked ahead (a
     decoder crash in the prefetch thread) or measured: it kills the photo measured beside it."""
-    from estimator import prefetch
+    from estimator.io import prefetch
     if path.endswith("p03.dng") or any(p.endswith("p03.dng") for p in prefetch._pending):
         os._exit(9)
     return measure_row(path, options)
@@ -392,7 +404,7 @@ def _crashes_while_p03_unpacks(path, options):
 
 @pytest.mark.parametrize("workers", [1, 2])  # 1: p03 dies unpacking beside p02
 def test_a_crash_beside_the_photo_in_flight_costs_only_its_own_row(good, workers):
-    from estimator.batch_workers import run_local
+    from estimator.batch.workers import run_local
     paths, _ = find_photos([good])
     rows = {os.path.basename(r["path"]): r
             for r in run_local(paths, BatchOptions(), workers, _crashes_while_p03_unpacks)}

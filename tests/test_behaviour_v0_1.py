@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from estimator.cli import main
+from estimator.cli.command import main
 from estimator.sample import sample_path
 
 DATA = Path(__file__).parent / "data"

@@ -3,9 +3,9 @@
 import csv
 import math
 
-from estimator.bench import cramer_rao_log_ratio_sd, run_bench
-from estimator import synth
-from estimator.regions import parse_region_list, rasterize
+from estimator.bench.sweeps import cramer_rao_log_ratio_sd, run_bench
+from estimator.measure.regions import parse_region_list, rasterize
+from estimator.synth import scenes as synth
 
 
 def _rows(path):
@@ -49,6 +49,7 @@ def test_tiny_bench_writes_tables_and_charts(tmp_path):
 def test_bench_refuses_to_overwrite(tmp_path):
     (tmp_path / "speed.csv").write_text("mine")
     import pytest
+
     from estimator.errors import OutputExistsError
     with pytest.raises(OutputExistsError):
         run_bench(str(tmp_path), tiny=True)
@@ -60,10 +61,10 @@ def test_cramer_rao_bound_against_simulation():
     from dataclasses import replace
 
     import numpy as np
-
-    from estimator.measure import measure_ratio
     from conftest import mosaic_image as _image
     from conftest import scene_masks as _masks
+
+    from estimator.measure.ratio import measure_ratio
 
     spec = synth.SceneSpec(width=128, height=96, occluder_height_px=100)
     cam = synth.CameraSpec(gain_e_per_dn=1.0, read_noise_dn=4.0)

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from estimator import synth
-from estimator.tiles import WindowMask, block_stats, window_tile_sums
-
 from conftest import mosaic_image as _image
+
+from estimator.measure.tiles import WindowMask, block_stats, window_tile_sums
+from estimator.synth import scenes as synth
 
 
 @pytest.mark.parametrize("h, w, block, clip", [(96, 128, 8, False), (98, 130, 4, True),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from estimator import blockmap as bm
+from estimator.measure import blockmap as bm
 
 ndimage = pytest.importorskip("scipy.ndimage")
 skfilters = pytest.importorskip("skimage.filters")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from estimator.image import _cell_sums
+from estimator.io.image import _cell_sums
 
 
 def _reference(arr, tile):

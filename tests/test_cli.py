@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from estimator.cli import main
+from estimator.cli.command import main
 from estimator.sample import sample_path
 
 
@@ -271,8 +271,8 @@ def test_choices_are_case_insensitive(tmp_path):
 def test_json_is_strict_and_flags_unique(monkeypatch):
     from dataclasses import replace
 
-    import estimator.cli as cli
-    from estimator._io import strict_json
+    import estimator.cli.command as cli
+    from estimator.io.atomic import strict_json
     real = cli.solve
 
     def solve_with_infinities(*a, **kw):
@@ -291,7 +291,8 @@ def test_json_is_strict_and_flags_unique(monkeypatch):
 
 def test_every_option_has_help():
     import argparse
-    from estimator.cli import build_parser
+
+    from estimator.cli.command import build_parser
 
     missing = []
     parser = build_parser()
@@ -323,7 +324,7 @@ def test_broken_pipe_is_not_an_error():
 
 
 def test_ctrl_c_and_internal_errors_are_one_line(monkeypatch, capsys):
-    import estimator.cli as cli
+    import estimator.cli.command as cli
 
     def interrupted(args, out):
         raise KeyboardInterrupt
@@ -346,7 +347,7 @@ def test_warnings_do_not_reach_stderr(monkeypatch, capsys):
 
     import numpy as np
 
-    import estimator.cli as cli
+    import estimator.cli.command as cli
 
     def noisy(args, out):
         np.log(np.zeros(3))
@@ -360,7 +361,7 @@ def test_warnings_do_not_reach_stderr(monkeypatch, capsys):
 
 
 def test_report_extension_refused_before_decoding(tmp_path, monkeypatch):
-    import estimator.cli as cli
+    import estimator.cli.command as cli
     monkeypatch.setattr(cli, "measure_photo", lambda *a, **k: pytest.fail("decoded"))
     code, _ = run("measure", sample_path("textbook.dng"), "--auto", "--report",
                   str(tmp_path / "x.jpg"))
@@ -372,7 +373,7 @@ def test_report_extension_refused_before_decoding(tmp_path, monkeypatch):
 
 
 def test_bench_output_folder_checked_at_once(tmp_path, monkeypatch):
-    import estimator.bench as bench
+    import estimator.bench.sweeps as bench
     monkeypatch.setattr(bench, "run_bench", lambda *a, **k: pytest.fail("bench ran"))
     (tmp_path / "file").write_text("")
     assert run("bench", "--quick", "-o", str(tmp_path / "file" / "out"))[0] == 2

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from estimator.cli import main
+from estimator.cli.command import main
 
 K_TEXTBOOK = 300000.0
 
@@ -142,7 +142,7 @@ def test_synth_noise_preset_sets_the_gain(tmp_path, preset, gain, read):
 def test_s_w_coordinates_and_negative_offset_through_a_dng(tmp_path):
     pytest.importorskip("exiv2")
     pytest.importorskip("pvlib")
-    from estimator import exif
+    from estimator.io import exif
     rc, text = run(["synth", "-o", tmp_path / "g.dng", "--size", "256x192", "--noise", "low"])
     assert rc == 0, text
     # Santiago de Chile on the June solstice; local solar noon at 12:44:40 (UTC-4):

@@ -4,14 +4,14 @@ import math
 
 import numpy as np
 import pytest
+from conftest import KODAK, requires_realdata
 from numpy.testing import assert_allclose, assert_array_equal
 
-from estimator import decode, synth
-from estimator.decode import load_linear
-from estimator.image import LinearImage
 from estimator.errors import DecodeError, NonLinearInputError, UnsupportedFormatError
-
-from conftest import KODAK, requires_realdata
+from estimator.io import decode
+from estimator.io.decode import load_linear
+from estimator.io.image import LinearImage
+from estimator.synth import scenes as synth
 
 
 def _write_dng(path, counts, cfa="RGGB", black=256, white=16383):
@@ -258,7 +258,7 @@ def test_real_raw_modes_agree():
 
 
 def test_rgb_preview_block_means_equal_a_plain_float_mean():
-    from estimator.decode import _rgb_preview
+    from estimator.io.decode import _rgb_preview
     rng = np.random.default_rng(5)
     for rgb in (rng.integers(0, 65536, (67, 45, 3)).astype(np.uint16),
                 rng.random((40, 56, 3)).astype(np.float32)):
@@ -269,7 +269,7 @@ def test_rgb_preview_block_means_equal_a_plain_float_mean():
 
 
 def test_weighted_channel_sum_in_row_blocks_is_the_whole_array_expression():
-    from estimator.decode import _weighted_sum
+    from estimator.io.decode import _weighted_sum
     rng = np.random.default_rng(6)
     rgb = rng.integers(0, 65536, (37, 29, 3)).astype(np.uint16)  # 37 rows: a partial block
     weights = [(0, np.float32(0.31)), (1, np.float32(0.83)), (2, np.float32(-0.14))]

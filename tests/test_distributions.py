@@ -1,4 +1,4 @@
-"""estimator.distributions against SciPy, closed forms and series, and its import cost."""
+"""estimator.stats.distributions against SciPy, closed forms and series, and its import cost."""
 
 import ast
 import math
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from estimator import distributions as D
-from estimator.distributions import chi2_sf, normal_ppf, t_cdf, t_ppf
+from estimator.stats import distributions as D
+from estimator.stats.distributions import chi2_sf, normal_ppf, t_cdf, t_ppf
 
 MODULE = Path(D.__file__)
 
@@ -233,7 +233,7 @@ def test_module_imports_only_math():
 
 
 def test_import_does_not_load_scipy():
-    code = ("import sys, estimator.distributions as d; "
+    code = ("import sys, estimator.stats.distributions as d; "
             "print(d.t_ppf(0.975, 3.5), d.chi2_sf(3.0, 2)); "
             "print(' '.join(m for m in ('scipy', 'numpy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

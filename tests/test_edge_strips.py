@@ -5,15 +5,16 @@ import math
 
 import numpy as np
 import pytest
-
-from estimator import estimators, measure, synth
-from estimator.errors import RegionError
-from estimator.measure import measure_ratio
-from estimator.regions import Rect, to_window_mask
-from estimator.tiles import WindowMask, edge_strip
-
 from conftest import mosaic_image as _image
 from conftest import scene_masks as _masks
+
+from estimator.errors import RegionError
+from estimator.measure import estimators
+from estimator.measure import ratio as measure
+from estimator.measure.ratio import measure_ratio
+from estimator.measure.regions import Rect, to_window_mask
+from estimator.measure.tiles import WindowMask, edge_strip
+from estimator.synth import scenes as synth
 
 
 def _both(monkeypatch, img, lit, shadow, calls=None):
@@ -175,8 +176,8 @@ def test_small_regions_keep_half_size_tiles_everywhere():
 def test_fine_tile_box_is_the_whole_regions_fine_tiles_box():
     """The far-apart test's extent: exactly that of the half-size tiles holding pixels, also
     when the first rows are clipped, a region's size is odd modulo the tile, or it is a mask."""
-    from estimator._stats import bounding_box
-    from estimator.tiles import fine_tile_box, region_tile_stats
+    from estimator.measure.tiles import fine_tile_box, region_tile_stats
+    from estimator.stats.nearest import bounding_box
     rng = np.random.default_rng(11)
     scene = synth.render_scene(synth.SceneSpec(width=320, height=256, seed=2))
     for trial in range(60):
@@ -221,9 +222,9 @@ def test_strips_refuse_far_regions_at_the_whole_regions_threshold(monkeypatch):
 def test_fine_tile_box_of_a_region_shorter_than_a_tile_line(rows, clipped_rows, solid):
     """Counted pixels only in a last coarse line shorter than a fine tile (a thin mask
     region, or one clipped above): the bands stay inside the region."""
-    from estimator._stats import bounding_box
-    from estimator.image import LinearImage
-    from estimator.tiles import fine_tile_box, region_tile_stats
+    from estimator.io.image import LinearImage
+    from estimator.measure.tiles import fine_tile_box, region_tile_stats
+    from estimator.stats.nearest import bounding_box
     vals = np.full((64, 64), 0.2, np.float32)
     sat = np.zeros(vals.shape, bool)
     sat[10:10 + clipped_rows, :] = True

@@ -5,13 +5,12 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import REALDATA
 
 exiv2 = pytest.importorskip("exiv2")
 
-from estimator import exif  # noqa: E402
-from estimator.synth import CameraSpec, dng_bytes  # noqa: E402
+from estimator.io import exif  # noqa: E402
+from estimator.synth.scenes import CameraSpec, dng_bytes  # noqa: E402
 
 RAW_EXTENSIONS = {".kdc", ".dcr", ".cr2", ".cr3", ".crw", ".nef", ".nrw", ".arw", ".srf",
                   ".sr2", ".raf", ".orf", ".rw2", ".pef", ".dng", ".srw", ".3fr", ".iiq",
@@ -78,8 +77,8 @@ def test_the_dng_decodes_to_the_same_counts_after_writing(tmp_path):
 def test_sun_from_the_written_tags_is_spa_for_the_same_values(
         tmp_path, when, offset, lat, lon, alt):
     pytest.importorskip("pvlib")
-    from estimator.image import Metadata
-    from estimator.sun import parse_utc_offset, sun_from_metadata, sun_position
+    from estimator.io.image import Metadata
+    from estimator.scene.sun import parse_utc_offset, sun_from_metadata, sun_position
 
     path = tmp_path / "scene.dng"
     _dng(path)

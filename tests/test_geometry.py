@@ -1,15 +1,15 @@
 """The sun's size from the penumbra of a synthetic DNG, and K from the photo itself."""
 
-import json
 import io
+import json
 import math
 
 import pytest
 
-from estimator import synth
-from estimator.cli import main
+from estimator.cli.command import main
 from estimator.constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR
 from estimator.pipeline import measure_photo
+from estimator.synth import scenes as synth
 
 K = 350_000.0
 SCALE = 0.001  # m per px of ground
@@ -122,7 +122,7 @@ def test_synth_blur_is_recovered_and_the_size_holds(tmp_path):
 
 
 def test_batch_rows_carry_the_geometry(tmp_path):
-    from estimator.batch import BatchOptions, measure_many
+    from estimator.batch.run import BatchOptions, measure_many
 
     img, side, h_m = _scene(tmp_path, 40)
     opts = BatchOptions(luminance_ratio=K, penumbra=dict(occluder_height_m=h_m,

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator import synth
-from estimator.cli import main
+from estimator.cli.command import main
 from estimator.sample import sample_path
+from estimator.synth import scenes as synth
 
 MEMORY_LIMIT = 3 << 30  # bytes of address space for runs that could blow up
 
@@ -32,7 +32,7 @@ def _grey():
     """``--spectrum grey`` (fast scenes) where synth has that option."""
     import argparse
 
-    from estimator.cli import build_parser
+    from estimator.cli.command import build_parser
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     options = sub.choices["synth"]._option_string_actions
     return ["--spectrum", "grey"] if "--spectrum" in options else []
@@ -364,7 +364,7 @@ def test_parallel_reports_to_one_path(tmp_path):
 
 def test_parallel_bench_to_one_folder(tmp_path):
     _exactly_one_wins(_parallel([["bench", "--tiny", "-o", "out"]] * 2, tmp_path))
-    from estimator.bench import BENCH_FILES
+    from estimator.bench.sweeps import BENCH_FILES
 
     assert listing(tmp_path / "out") == sorted(BENCH_FILES)
     assert len(BENCH_FILES) == 11  # tables, charts and summary: all of them or none
@@ -429,7 +429,7 @@ def test_full_disk_while_bench_writes_its_files(tmp_path, monkeypatch, capsys):
     """The second chart cannot be written: none of the files appears."""
     import errno
 
-    from estimator import bench
+    from estimator.bench import sweeps as bench
 
     real, calls = bench.save_figure, []
 
@@ -448,7 +448,7 @@ def test_full_disk_while_bench_writes_its_files(tmp_path, monkeypatch, capsys):
 
 def test_ctrl_c_while_bench_writes_its_files(tmp_path, monkeypatch, capsys):
     """Deterministically inside the write phase: after the tables, at the second chart."""
-    from estimator import bench
+    from estimator.bench import sweeps as bench
 
     real, calls = bench.save_figure, []
 

@@ -9,8 +9,8 @@ import textwrap
 
 import pytest
 
-from estimator import _io
 from estimator.errors import Interrupted, OutputExistsError
+from estimator.io import atomic as _io
 
 
 def _leftovers(folder):
@@ -208,7 +208,7 @@ def test_interruptible_turns_sigterm_into_an_exception():
 # ------------------------------------------------------- processes and races
 _SET_WRITER = textwrap.dedent("""
     import os, sys, time
-    from estimator import _io
+    from estimator.io import atomic as _io
     folder, tag, delay = sys.argv[1], sys.argv[2], float(sys.argv[3])
     try:
         with _io.atomic_set([os.path.join(folder, n) for n in ("img.dat", "img.json")]) as tmps:
@@ -260,7 +260,7 @@ def test_full_disk_leaves_no_part_of_a_set(tmp_path):
     """A file-size limit stands in for a full disk: the second file cannot be written."""
     script = textwrap.dedent("""
         import os, resource, signal, sys
-        from estimator import _io
+        from estimator.io import atomic as _io
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (10000, 10000))
         folder = sys.argv[1]

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from estimator import estimators
-from estimator.cli import main
+from estimator.cli.command import main
+from estimator.measure import estimators
 
 PKG = Path(__file__).resolve().parents[1] / "estimator"
 #: Libraries a function may import lazily: heavy to import, or optional extras.
@@ -23,31 +23,58 @@ LAZY_OK = {"matplotlib", "skimage", "OpenImageIO", "pvlib", "pandas", "scipy", "
 
 #: Package modules of optional features (the penumbra geometry, vignetting, exiv2 metadata):
 #: ~11 ms of imports a plain measurement does not need.
-LAZY_FEATURES = {"geometry", "vignetting", "exif"}
+LAZY_FEATURES = {"penumbra.geometry", "lens.vignetting", "io.exif"}
+
+
+def _name(path):
+    """Dotted name of a module inside the package ("io" for io/__init__.py, "" for the top)."""
+    parts = list(path.relative_to(PKG).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _paths():
+    return {_name(p): p for p in sorted(PKG.rglob("*.py"))}
 
 
 def _modules():
-    return {p.stem: ast.parse(p.read_text(), str(p)) for p in PKG.glob("*.py")}
+    return {name: ast.parse(p.read_text(), str(p)) for name, p in _paths().items()}
 
 
-def _package_imports(node, module):
+def _package_of(module):
+    return module if (PKG / module.replace(".", "/")).is_dir() else module.rpartition(".")[0]
+
+
+def _targets(node, module):
+    """(dotted target, imported name) of one import statement of `module` inside the package."""
+    if isinstance(node, ast.ImportFrom) and node.level:
+        here = [p for p in _package_of(module).split(".") if p]
+        base = here[:len(here) - (node.level - 1)] + ([node.module] if node.module else [])
+    elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("estimator"):
+        base = node.module.split(".")[1:]
+    else:
+        return []
+    return [(".".join(base), a.name) for a in node.names]
+
+
+def _package_imports(node, module, modules):
     """Package modules imported by one import statement of `module`."""
-    if isinstance(node, ast.ImportFrom) and node.level == 1:
-        if node.module:
-            return [node.module.split(".")[0]]
-        return [a.name for a in node.names]  # from . import x
-    if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("estimator."):
-        return [node.module.split(".")[1]]
-    return []
+    out = []
+    for base, name in _targets(node, module):
+        sub = f"{base}.{name}" if base else name
+        out.append(sub if sub in modules else base)
+    return [m for m in out if m in modules and m != module]
 
 
 def _graph():
+    modules = _modules()
     graph, nested = {}, []
-    for name, tree in _modules().items():
+    for name, tree in modules.items():
         deps = set()
         for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
-                deps.update(d for d in _package_imports(node, name) if d != "__version__")
+                deps.update(d for d in _package_imports(node, name, modules) if d != "")
         graph[name] = deps
         for fn in ast.walk(tree):
             if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -55,6 +82,48 @@ def _graph():
                     if isinstance(node, (ast.Import, ast.ImportFrom)):
                         nested.append((name, fn.name, node))
     return graph, nested
+
+
+def _subpackage(module):
+    return module.split(".")[0] if "." in module or (PKG / module).is_dir() else ""
+
+
+def test_no_import_cycle_between_subpackages():
+    """The subpackages form layers (docs/architecture.md draws them); top-level modules aside."""
+    graph, _ = _graph()
+    sub = {}
+    for m, deps in graph.items():
+        for d in deps:
+            a, b = _subpackage(m), _subpackage(d)
+            if a and b and a != b:
+                sub.setdefault(a, set()).add(b)
+
+    def reach(a, seen):
+        for b in sub.get(a, ()):
+            if b not in seen:
+                seen.add(b)
+                reach(b, seen)
+        return seen
+    cyclic = sorted(a for a in sub if a in reach(a, set()))
+    assert not cyclic, {a: sorted(sub[a]) for a in cyclic}
+
+
+def test_private_names_stay_inside_their_subpackage():
+    """A name starting with _ (a module or a function) is imported only within its subpackage
+    (the top level's private modules, such as _lazy, serve every subpackage)."""
+    modules = _modules()
+    bad = []
+    for name, tree in modules.items():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                for base, imported in _targets(node, name):
+                    target = f"{base}.{imported}" if f"{base}.{imported}" in modules else base
+                    private = (imported.startswith("_") and not imported.startswith("__")) or any(
+                        p.startswith("_") and p != "__init__" for p in target.split("."))
+                    shared = _subpackage(target) == "" and not imported.startswith("_")  # e.g. _lazy
+                    if private and not shared and _subpackage(target) != _subpackage(name):
+                        bad.append(f"{name}: {imported} from {target or 'estimator'}")
+    assert not bad, bad
 
 
 def test_no_import_cycles_counting_function_level_imports():
@@ -85,8 +154,9 @@ def test_function_level_imports_are_only_lazy_heavy_libraries():
         if isinstance(node, ast.ImportFrom) and node.level:
             # the command line loads a sub-command's module only when that command runs;
             # optional features' modules load when the feature is asked for
-            if module != "cli" and (node.module or "") not in LAZY_FEATURES:
-                bad.append(f"{module}.{fn}: from .{node.module or ''} import ...")
+            targets = _package_imports(node, module, _paths())
+            if not module.startswith("cli.") and not set(targets) <= LAZY_FEATURES:
+                bad.append(f"{module}.{fn}: from {'.' * node.level}{node.module or ''} import ...")
             continue
         names = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
         bad += [f"{module}.{fn}: import {n}" for n in names if n.split(".")[0] not in LAZY_OK]
@@ -109,8 +179,8 @@ def test_no_module_reads_another_modules_private_attributes():
 
 def test_modules_and_functions_stay_readable():
     for name, tree in _modules().items():
-        lines = len((PKG / f"{name}.py").read_text().splitlines())
-        assert lines <= 650, f"{name}.py has {lines} lines"
+        lines = len(_paths()[name].read_text().splitlines())
+        assert lines <= 650, f"{name} has {lines} lines"
         for fn in ast.walk(tree):
             if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 n = fn.end_lineno - fn.lineno + 1
@@ -131,8 +201,9 @@ def test_a_registered_method_reaches_measure_and_the_cli(monkeypatch):
     out = io.StringIO()
     with pytest.raises(SystemExit):
         main(["measure", "--help"], out=out)
-    from estimator.sample import sample_path
     import json
+
+    from estimator.sample import sample_path
     assert main(["measure", sample_path("textbook.dng"), "--regions",
                  sample_path("textbook.json"), "--method", "green_mean", "--json"], out=out) == 0
     d = json.loads(out.getvalue().splitlines()[-1])
@@ -151,9 +222,9 @@ def test_help_lists_every_registered_method(capsys, monkeypatch):
 
 # a measure process must not pay for what it does not use (issue 13: imports were 4.5x)
 # (multiprocessing is not listed: rawpy loads it)
-_NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estimator.bench",
-                    "estimator.synth", "estimator.report", "estimator.geometry",
-                    "estimator.penumbra", "estimator.vignetting", "estimator.exif", "pvlib",
+_NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch.run", "estimator.bench.sweeps",
+                    "estimator.synth.scenes", "estimator.report", "estimator.penumbra.geometry",
+                    "estimator.penumbra.profile", "estimator.lens.vignetting", "estimator.io.exif", "pvlib",
                     "colour")
 
 
@@ -163,7 +234,7 @@ def test_a_measure_process_imports_only_what_measuring_needs(regions, also_not):
     import subprocess
     import sys
     sample = Path(__file__).resolve().parents[1] / "sample_data"
-    code = ("import io, sys; from estimator.cli import main; "
+    code = ("import io, sys; from estimator.cli.command import main; "
             f"code = main(['measure', 'textbook.dng', *{regions!r}, '--json'], out=io.StringIO()); "
             "print(code, ' '.join(sorted(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -5,16 +5,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import KODAK, requires_realdata
 from numpy.testing import assert_allclose
 
-from estimator import synth
-from estimator.bands import band_for_mosaic
-from estimator.decode import load_linear
-from estimator.model import SceneInputs
+from estimator.colour.bands import band_for_mosaic
+from estimator.io.decode import load_linear
+from estimator.measure.regions import Rect
 from estimator.pipeline import measure_photo
-from estimator.regions import Rect
-
-from conftest import KODAK, requires_realdata
+from estimator.scene.model import SceneInputs
+from estimator.synth import scenes as synth
 
 pytest.importorskip("colour")  # the spectral world needs estimator[spectral]
 

@@ -7,19 +7,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from estimator import synth
-from estimator.estimators import METHODS
-from estimator.image import LinearImage
-from estimator.errors import NoSunSignalError, RegionError
-from estimator.measure import measure_ratio
-from estimator.model import SceneInputs
-from estimator.pipeline import measure_photo
-from estimator.regions import Rect, parse_region_list, to_window_mask
-from estimator.sample import sample_path
-
 from conftest import mosaic_image as _image
 from conftest import scene_masks as _masks
+
+from estimator.errors import NoSunSignalError, RegionError
+from estimator.io.image import LinearImage
+from estimator.measure.estimators import METHODS
+from estimator.measure.ratio import measure_ratio
+from estimator.measure.regions import Rect, parse_region_list, to_window_mask
+from estimator.pipeline import measure_photo
+from estimator.sample import sample_path
+from estimator.scene.model import SceneInputs
+from estimator.synth import scenes as synth
 
 SMALL = synth.SceneSpec(width=128, height=96, occluder_height_px=100)
 
@@ -354,7 +353,7 @@ def test_eight_bit_coding_enters_the_interval(tmp_path):
 
     Shadow code 20 stands for a true level anywhere in 19.5-20.5: a 2.5% half-width.
     """
-    from estimator.decode import load_linear
+    from estimator.io.decode import load_linear
 
     img = np.zeros((100, 200, 3), np.uint8)
     img[:, :100], img[:, 100:] = 20, 100

@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-
-from estimator import synth
-from estimator.estimators import _median_parts, _median_parts_raw
-from estimator.tiles import WindowMask
-
 from conftest import mosaic_image as _image
+
+from estimator.measure.estimators import _median_parts, _median_parts_raw
+from estimator.measure.tiles import WindowMask
+from estimator.synth import scenes as synth
 
 
 def _check(img, wm, tile=16):

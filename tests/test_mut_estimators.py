@@ -6,7 +6,7 @@ scenes; these pin the numbers behind them on tiny hand-made inputs:
 - the ratio of means and its variance, by Cochran's ratio-estimator variance
   ``v(log m) = G/(G-1) * sum_i (y_i - m x_i)^2 / Y^2`` (W. G. Cochran, *Sampling
   Techniques*, 3rd ed., 1977, eq. 6.13 with G/(G-1) for clusters), on four- and six-tile
-  regions (too few blocks for the blocking of estimator._stats to merge any);
+  regions (too few blocks for the blocking of estimator.stats.robust to merge any);
 - the median's variance against the asymptotic one written with the *true* density
   ``1 / (sigma sqrt(2 pi))`` of a noise-only scene (Wilcox, sec. 3.5);
 - the grouped-data median against the textbook's ``L + (n/2 - F) / f * h``;
@@ -19,16 +19,26 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import mosaic_image
-from estimator import synth
-from estimator.bands import Band, image_band
+
+from estimator.colour.bands import Band, image_band
 from estimator.errors import RegionError
-from estimator.estimators import (METHODS, Estimator, EstimatorInput, _grouped_median,
-                                  _median_density, estimate_edge, estimate_fit, estimate_mean,
-                                  estimate_median, get, register)
-from estimator.image import LinearImage
-from estimator.tiles import TileStats, WindowMask
+from estimator.io.image import LinearImage
+from estimator.measure.estimators import (
+    METHODS,
+    Estimator,
+    EstimatorInput,
+    _grouped_median,
+    _median_density,
+    estimate_edge,
+    estimate_fit,
+    estimate_mean,
+    estimate_median,
+    get,
+    register,
+)
+from estimator.measure.tiles import TileStats, WindowMask
+from estimator.synth import scenes as synth
 
 CHANNELS = Band("channels", None, "test: v0.1's inverse-variance mix")
 
@@ -353,7 +363,7 @@ def test_median_of_a_region_of_zeros_is_nan():
 
 
 def test_histogram_median_of_a_single_middle_value():
-    from estimator.estimators import _Histogram
+    from estimator.measure.estimators import _Histogram
     # 1, 1, 2, 3, 3: L = 1.5, F = 2, f = 1 -> 1.5 + (2.5 - 2) / 1 = 2
     h = _Histogram(np.array([2, 1, 2]), np.array([1.0, 2.0, 3.0]))
     assert h.grouped_median(1.0) == pytest.approx(2.0)
@@ -607,7 +617,7 @@ def _random_histograms(n=300, seed=11):
 
 def test_histogram_density_is_numpys_quantile():
     """Many small random samples: the raw path's density is np.quantile's (to rounding)."""
-    from estimator.estimators import _Histogram
+    from estimator.measure.estimators import _Histogram
     for hist, levels, values in _random_histograms():
         assert _Histogram(hist, levels).density() == pytest.approx(_median_density(values),
                                                                    rel=1e-13)
@@ -617,7 +627,7 @@ def test_histogram_density_is_numpys_quantile():
                    "2.4) by a few ulp on some samples (1e-16 relative; the docstrings say so): "
                    "if this passes, numpy's lerp and ours agree exactly again")
 def test_histogram_density_is_numpys_quantile_to_the_last_bit():
-    from estimator.estimators import _Histogram
+    from estimator.measure.estimators import _Histogram
     for hist, levels, values in _random_histograms():
         assert _Histogram(hist, levels).density() == _median_density(values)
 
@@ -625,10 +635,11 @@ def test_histogram_density_is_numpys_quantile_to_the_last_bit():
 # ------------------------------------------------------------------------ fit
 @pytest.fixture(scope="module")
 def vignetted_input():
-    from estimator.illumination import fit_illumination
-    from estimator.measure import region_stats
-    from estimator.tiles import coarsen
     from conftest import scene_masks
+
+    from estimator.measure.illumination import fit_illumination
+    from estimator.measure.ratio import region_stats
+    from estimator.measure.tiles import coarsen
     scene = synth.render_scene(synth.SceneSpec(width=480, height=320, vignetting=0.3,
                                                shadow_fraction=0.3), synth.CameraSpec())
     image = mosaic_image(scene.counts, scene.camera)
@@ -652,7 +663,7 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
     assert [c.channel for c in e.channels] == [0, 1, 2, 3]
     for c in e.channels:
         assert math.exp(c.log_ratio) == pytest.approx(5.0, rel=0.01)
-    from estimator.illumination import fit_illumination
+    from estimator.measure.illumination import fit_illumination
     means = {c.channel: c for c in estimate_mean(inp).channels}
     for c in e.channels:
         one = fit_illumination(inp.lit_coarse, inp.shadow_coarse, max(inp.coarse_tiles),
@@ -668,7 +679,7 @@ def test_fit_channels_use_the_chosen_surface(vignetted_input):
 def test_a_channel_whose_fit_fails_is_left_out_and_the_others_still_reported(
         vignetted_input, monkeypatch):
     """estimate_fit__mutmut_30 (continue -> break) survived: nothing had a channel fail."""
-    from estimator import estimators
+    from estimator.measure import estimators
     real = estimators.fit_illumination
 
     def fails_for_the_first_channel(*args, channel=None, **kw):
@@ -681,7 +692,7 @@ def test_a_channel_whose_fit_fails_is_left_out_and_the_others_still_reported(
 
 
 def test_regions_without_a_common_channel_are_refused_for_that():
-    from estimator.measure import measure_ratio
+    from estimator.measure.ratio import measure_ratio
     scene = synth.render_scene(synth.SceneSpec(width=128, height=96), synth.CameraSpec())
     image = mosaic_image(scene.counts, synth.CameraSpec())
     # column 100 holds R and G2, column 21 holds G and B (RGGB); both are well lit
@@ -704,7 +715,7 @@ M_XYZ_TO_CAM = np.array([[0.9, 0.3, -0.1], [-0.2, 1.1, 0.2], [0.05, -0.3, 1.4]])
 
 def _fake_mosaic(names=("R", "G", "B", "G2"), steps=(0.001, 0.002, 0.004, 0.002),
                  matrix=M_XYZ_TO_CAM, source="DNG ColorMatrix2"):
-    from estimator.image import Metadata
+    from estimator.io.image import Metadata
     md = Metadata(xyz_to_camera=None if matrix is None else tuple(map(tuple, matrix)),
                   color_matrix_source=source)
     return types.SimpleNamespace(channel_names=names, metadata=md,
@@ -712,7 +723,7 @@ def _fake_mosaic(names=("R", "G", "B", "G2"), steps=(0.001, 0.002, 0.004, 0.002)
 
 
 def test_luminance_band_weights_per_cfa_channel():
-    from estimator.bands import band_for_mosaic
+    from estimator.colour.bands import band_for_mosaic
     y = np.linalg.inv(M_XYZ_TO_CAM)[1]  # camera -> XYZ, its Y row
     b = band_for_mosaic(_fake_mosaic(), "luminance")
     assert (b.name, b.fallback) == ("luminance", False)
@@ -727,7 +738,7 @@ def test_luminance_band_weights_per_cfa_channel():
 
 @pytest.mark.parametrize("name, k", [("red", 0), ("green", 1), ("blue", 2)])
 def test_single_colour_bands(name, k):
-    from estimator.bands import band_for_mosaic
+    from estimator.colour.bands import band_for_mosaic
     b = band_for_mosaic(_fake_mosaic(), name)
     one = [0.0, 0.0, 0.0]
     one[k] = 1.0
@@ -740,7 +751,7 @@ def test_single_colour_bands(name, k):
 
 
 def test_channels_band_and_missing_matrix():
-    from estimator.bands import band_for_mosaic, rgb_weights
+    from estimator.colour.bands import band_for_mosaic, rgb_weights
     b = band_for_mosaic(_fake_mosaic(), "channels")
     assert (b.name, b.weights, b.fallback) == ("channels", None, False)
     b = band_for_mosaic(_fake_mosaic(matrix=None), "luminance")
@@ -759,14 +770,14 @@ def test_channels_band_and_missing_matrix():
                                                   ("green", "channels", False),
                                                   ("channels", "channels", False)])
 def test_a_cfa_of_other_colours_combines_channels(band, name, fallback):
-    from estimator.bands import band_for_mosaic
+    from estimator.colour.bands import band_for_mosaic
     b = band_for_mosaic(_fake_mosaic(names=("C", "Y", "M", "G")), band)
     assert (b.name, b.weights, b.xyz_to_camera, b.fallback) == (name, None, None, fallback)
     assert "inverse-variance channel combination" in b.source  # what the report shows
 
 
 def test_unknown_band_names_the_choices():
-    from estimator.bands import band_for_mosaic
+    from estimator.colour.bands import band_for_mosaic
     for f in (lambda: band_for_mosaic(_fake_mosaic(), "infrared"),
               lambda: image_band(LinearImage.from_values(np.ones((4, 4))), "infrared")):
         with pytest.raises(ValueError) as e:

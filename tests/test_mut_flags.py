@@ -11,12 +11,13 @@ import types
 
 import numpy as np
 import pytest
-
 from conftest import mosaic_image
-from estimator import flags, synth
-from estimator.bands import Band, band_for_mosaic
-from estimator.estimators import METHODS
-from estimator.measure import ChannelRatio
+
+from estimator.colour.bands import Band, band_for_mosaic
+from estimator.measure import flags
+from estimator.measure.estimators import METHODS
+from estimator.measure.ratio import ChannelRatio
+from estimator.synth import scenes as synth
 
 NS = types.SimpleNamespace
 
@@ -351,14 +352,14 @@ def test_illumination_thresholds_exactly_at_their_values():
 
 # ------------------------------------------------------- demosaiced images: the preview
 def _preview_image(rgb):
-    from estimator.image import LinearImage
+    from estimator.io.image import LinearImage
     preview = np.broadcast_to(np.asarray(rgb, np.float32), (8, 8, 3)).copy()
     return LinearImage.from_values(np.full((64, 64), 0.3, np.float32), rgb_preview=preview,
                                    preview_block=8)
 
 
 def test_colour_flags_of_demosaiced_data_read_the_preview():
-    from estimator.tiles import WindowMask
+    from estimator.measure.tiles import WindowMask
     m = synth.grey_world_matrix(synth.CameraSpec())
     band = Band("luminance", (1.0,), "test", np.asarray(m), False)
     lit = WindowMask.rectangle(0, 64, 0, 64)

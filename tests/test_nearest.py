@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from estimator._stats import nearest_within
-from estimator.tiles import merge_grid
+from estimator.measure.tiles import merge_grid
+from estimator.stats.nearest import nearest_within
 
 
 def test_a_lit_ring_around_a_shadow_square_pairs_as_brute_force_does():
@@ -43,7 +43,7 @@ def test_merge_grid_sums_cells_and_orders_them_row_major():
 
 
 def test_bounding_box_is_the_columns_min_and_max():
-    from estimator._stats import bounding_box
+    from estimator.stats.nearest import bounding_box
     p = np.random.default_rng(4).normal(size=(1001, 2)) * [3.0, 50.0]
     lo, hi = bounding_box(p)
     assert np.array_equal(lo, p.min(axis=0)) and np.array_equal(hi, p.max(axis=0))
@@ -53,7 +53,7 @@ def test_bounding_box_is_the_columns_min_and_max():
 def test_grid_distance_is_brute_force_on_any_grid_subset(offset):
     """Shifted grids (offset = pitch/2 rounds half to even in the boundary's index), holes,
     points inside the set's hull, and points that are the set's own interior points."""
-    from estimator._stats import grid_distance, nearest_distance
+    from estimator.stats.nearest import grid_distance, nearest_distance
     rng = np.random.default_rng(int(offset * 10))
     pitch = 8.0
     yy, xx = np.mgrid[0:40, 0:50]
@@ -71,10 +71,11 @@ def test_grid_distance_is_brute_force_on_any_grid_subset(offset):
 
 
 def test_fit_illumination_with_pitches_is_the_same_fit():
-    from estimator import synth
-    from estimator.illumination import fit_illumination
-    from estimator.tiles import coarsen, region_tile_stats
     from conftest import mosaic_image, scene_masks
+
+    from estimator.measure.illumination import fit_illumination
+    from estimator.measure.tiles import coarsen, region_tile_stats
+    from estimator.synth import scenes as synth
     scene = synth.render_scene(synth.SceneSpec(width=640, height=480, edge_angle_rad=0.5,
                                                texture="noise", vignetting=0.3))
     img = mosaic_image(scene.counts, scene.camera)
@@ -90,7 +91,7 @@ def test_fit_illumination_with_pitches_is_the_same_fit():
 def test_nearest_within_points_inside_the_set_and_ties_as_brute_force():
     """Lit tiles in holes of a shadow grid, on cell corners (four-way ties) and inside the
     cells of interior tiles: the same minimum, picks and first nearest as brute force."""
-    from estimator._stats import nearest_distance
+    from estimator.stats.nearest import nearest_distance
     gy, gx = np.mgrid[0:120, 0:120]
     shadow = np.stack([(gy.ravel() + 0.5) * 8, (gx.ravel() + 0.5) * 8], 1)
     holes = ((gy.ravel() % 9 == 4) & (gx.ravel() % 9 == 4))
@@ -109,7 +110,7 @@ def test_nearest_within_points_inside_the_set_and_ties_as_brute_force():
     assert dmin == dist.min()
     assert np.array_equal(picked, np.flatnonzero(dist <= reach_of(dist.min())))
     assert np.array_equal(near, first[picked])
-    from estimator._stats import grid_distance
+    from estimator.stats.nearest import grid_distance
     assert np.array_equal(grid_distance(pts, shadow, 8), dist)
 
 
@@ -118,7 +119,7 @@ def test_nearest_within_points_inside_the_set_and_ties_as_brute_force():
 def test_grid_searches_on_inexact_grids_and_repeated_points_as_brute_force(pitch, offset, repeats):
     """Pitches and offsets that are not exact floats (points on cell edges round either
     way), and a set that holds some points twice (ties: the lowest index)."""
-    from estimator._stats import grid_distance, nearest_distance
+    from estimator.stats.nearest import grid_distance, nearest_distance
     rng = np.random.default_rng(int(pitch * 100))
     gy, gx = np.mgrid[0:70, 0:70]
     keep = rng.random(gy.size) > 0.15

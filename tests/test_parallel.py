@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from estimator._parallel import both
+from estimator.measure._parallel import both
 
 
 def test_the_second_thread_keeps_the_callers_error_state():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from estimator import penumbra as P
 from estimator.constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR
 from estimator.errors import InputValueError
-from estimator.synth import disk_visible_fraction
+from estimator.penumbra import profile as P
+from estimator.synth.scenes import disk_visible_fraction
 
 ALPHA = math.radians(0.2666)            # the real sun's angular radius (0.533 deg across)
 THETA = math.radians(30.0)

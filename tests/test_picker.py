@@ -18,15 +18,25 @@ from matplotlib.backend_bases import KeyEvent, MouseEvent  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from estimator import cli_pick, synth  # noqa: E402
-from estimator.cli import main  # noqa: E402
+from estimator.cli import pick as cli_pick
+from estimator.cli.command import main  # noqa: E402
 from estimator.errors import EstimatorError, OutputExistsError, RegionError  # noqa: E402
-from estimator.picker import (EXIF_TO_FLIP, Picker, RegionState, orient_array,  # noqa: E402
-                              outline, polygon_from_display, rect_from_display, to_display,
-                              to_sensor, translate)
-from estimator.picker_measure import largest_rectangle, panel_text  # noqa: E402
-from estimator.picker_view import PickerView  # noqa: E402
-from estimator.regions import Polygon, Rect, load_regions_file  # noqa: E402
+from estimator.measure.regions import Polygon, Rect, load_regions_file  # noqa: E402
+from estimator.picker.live import largest_rectangle, panel_text  # noqa: E402
+from estimator.picker.state import (  # noqa: E402
+    EXIF_TO_FLIP,
+    Picker,
+    RegionState,
+    orient_array,
+    outline,
+    polygon_from_display,
+    rect_from_display,
+    to_display,
+    to_sensor,
+    translate,
+)
+from estimator.picker.window import PickerView  # noqa: E402
+from estimator.synth import scenes as synth  # noqa: E402
 
 W, H = 400, 300
 
@@ -431,7 +441,7 @@ def test_demosaiced_modes_and_float_files_preview_and_measure(photo, tmp_path, k
     ("tkagg", ":0", None), ("tkagg", None, "DISPLAY"), ("agg", ":0", "backend agg"),
     ("module://matplotlib_inline.backend_inline", ":0", "not interactive")])
 def test_which_sessions_have_a_display(monkeypatch, backend, display, problem):
-    from estimator import picker_view
+    from estimator.picker import window as picker_view
     monkeypatch.setattr(matplotlib, "get_backend", lambda: backend)
     monkeypatch.setattr(picker_view.sys, "platform", "linux")
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

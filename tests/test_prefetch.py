@@ -8,8 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from estimator import cli, decode, prefetch
+from estimator.cli import command as cli
 from estimator.errors import DecodeError
+from estimator.io import decode, prefetch
 
 
 @pytest.fixture(autouse=True)
@@ -45,7 +46,7 @@ def test_load_linear_uses_the_prefetch_and_gives_the_same_image(write_scene):
 def test_a_file_replaced_after_the_prefetch_is_decoded_again(write_scene, tmp_path):
     import shutil
 
-    from estimator import synth
+    from estimator.synth import scenes as synth
     _, img, _ = write_scene()
     assert prefetch.start(img)
     prefetch._pending[os.path.abspath(img)][0].join()
@@ -132,12 +133,12 @@ def _photos(write_scene, n):
 
 
 def synth_spec(seed):
-    from estimator import synth
+    from estimator.synth import scenes as synth
     return synth.SceneSpec(width=256, height=192, seed=seed)
 
 
 def test_measure_many_unpacks_the_next_photo_and_gives_the_same_rows(write_scene, monkeypatch):
-    from estimator import batch
+    from estimator.batch import run as batch
     paths = [str(p) for p in _photos(write_scene, 4)]
     os.remove(paths[2][:-4] + ".json")  # a photo without regions: an error row, no decode
     handed = []
@@ -158,7 +159,7 @@ def test_measure_many_unpacks_the_next_photo_and_gives_the_same_rows(write_scene
 
 
 def test_measure_many_stopped_early_leaves_no_unpack_behind(write_scene):
-    from estimator import batch
+    from estimator.batch import run as batch
     paths = [str(p) for p in _photos(write_scene, 3)]
     rows = batch.measure_many(paths)
     assert next(rows)["status"] == "ok"
@@ -168,7 +169,7 @@ def test_measure_many_stopped_early_leaves_no_unpack_behind(write_scene):
 
 
 def test_a_rewrite_in_place_with_the_mtime_restored_is_decoded_again(write_scene, tmp_path):
-    from estimator import synth
+    from estimator.synth import scenes as synth
     _, img, _ = write_scene()
     other = synth.render_scene(synth.SceneSpec(width=256, height=192, seed=42), synth.CameraSpec())
     kept, _ = synth.write_scene(other, tmp_path / "other.dng")

@@ -5,12 +5,21 @@ import json
 import numpy as np
 import pytest
 
-from estimator import synth
-from estimator.decode import load_linear
-from estimator.image import LinearImage
 from estimator.errors import RegionError, SegmentationError
-from estimator.regions import (Polygon, Rect, check_disjoint, find_regions, load_regions_file,
-                               parse_rect, parse_region_list, rasterize, to_window_mask)
+from estimator.io.decode import load_linear
+from estimator.io.image import LinearImage
+from estimator.measure.regions import (
+    Polygon,
+    Rect,
+    check_disjoint,
+    find_regions,
+    load_regions_file,
+    parse_rect,
+    parse_region_list,
+    rasterize,
+    to_window_mask,
+)
+from estimator.synth import scenes as synth
 
 
 def test_parse_rect():
@@ -158,7 +167,7 @@ def test_auto_marks_clipped_blocks(tmp_path):
 
 
 # ------------------------------------------------------------ strict parsing
-from estimator.regions import parse_regions_document  # noqa: E402
+from estimator.measure.regions import parse_regions_document  # noqa: E402
 
 RECT = {"rect": [10, 10, 20, 20]}
 OK = {"lit": [RECT], "shadow": [{"rect": [30, 10, 40, 20]}]}
@@ -391,7 +400,7 @@ def test_any_bytes_parse_or_raise_region_error(tmp_path_factory, data):
 
 def test_half_size_windows_keep_the_data_pixels_wholly_inside():
     """scale 2: a data pixel is in when its 2x2 frame pixels all are (checked by brute force)."""
-    from estimator.regions import Polygon, Rect, to_window_mask
+    from estimator.measure.regions import Polygon, Rect, to_window_mask
     frame = (40, 60)
     cases = [[Rect(4, 6, 20, 30)], [Rect(5, 7, 21, 30)], [Rect(4, 6, 20, 30), Rect(30, 2, 50, 12)],
              [Polygon([(3.0, 3.0), (40.0, 5.0), (20.0, 33.0)])]]

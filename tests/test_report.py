@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from estimator.cli import main
+from estimator.cli.command import main
 from estimator.errors import OutputExistsError
 from estimator.pipeline import measure_photo
 from estimator.report import measurement_figure, pitfall_figure, save_figure

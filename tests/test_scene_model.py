@@ -10,14 +10,20 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import integrate
 
-from estimator import sun, synth
-from estimator.cli import main
-from estimator.image import LinearImage, Metadata
-from estimator.model import SceneInputs, resolve_scene_model
+from estimator.cli.command import main
 from estimator.errors import EstimatorError, InputValueError
+from estimator.io.image import LinearImage, Metadata
 from estimator.pipeline import measure_photo
 from estimator.sample import sample_path
-from estimator.skyview import sky_view_boxes, sky_view_canyon, sky_view_from_geometry, sky_view_wall
+from estimator.scene import sun
+from estimator.scene.model import SceneInputs, resolve_scene_model
+from estimator.scene.skyview import (
+    sky_view_boxes,
+    sky_view_canyon,
+    sky_view_from_geometry,
+    sky_view_wall,
+)
+from estimator.synth import scenes as synth
 
 pvlib = pytest.importorskip("pvlib")
 
@@ -156,8 +162,9 @@ def test_geometry_entries():
 
 
 def test_regions_file_geometry_selects_sky_view_rung(tmp_path):
-    from estimator import synth
     from dataclasses import replace
+
+    from estimator.synth import scenes as synth
 
     vs = sky_view_wall(1.0, 1.0)  # the shadow patch is 1 m from a 1 m wall
     spec = replace(synth.SceneSpec(width=320, height=240), sky_view_shadow=vs,
@@ -192,7 +199,7 @@ def test_gps_time_and_offset_written_into_a_dng_give_spas_zenith(tmp_path):
     pytest.importorskip("pvlib")
     import datetime as dt
 
-    from estimator.exif import write_metadata
+    from estimator.io.exif import write_metadata
 
     scene = synth.render_scene(synth.SceneSpec(width=256, height=192))
     img, side = synth.write_scene(scene, tmp_path / "gps.dng")

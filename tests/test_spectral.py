@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from estimator import spectral as sp
+from estimator.colour import spectral as sp
 
 BAYER = ("Nikon 5100 (NPL)", "Canon EOS 5D Mark II (rawtoaces)")
 

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from estimator._stats import BlockIndex, blocked_var, blocked_var_rows, cluster_var, nearest_distance
+from estimator.stats.nearest import nearest_distance
+from estimator.stats.robust import (
+    BlockIndex,
+    blocked_var,
+    blocked_var_rows,
+    cluster_var,
+)
 
 
 def test_cluster_var_small_sample_correction():
@@ -58,7 +64,11 @@ def test_nearest_distance_both_paths(limit):
 def test_histogram_median_and_density_equal_the_array_versions():
     """The raw-count median path gives the pixel path's median exactly, and its density here
     exactly too (on some samples a few ulp apart: test_mut_estimators pins that)."""
-    from estimator.estimators import _grouped_median, _Histogram, _median_density
+    from estimator.measure.estimators import (
+        _grouped_median,
+        _Histogram,
+        _median_density,
+    )
 
     rng = np.random.default_rng(7)
     for n_levels, n in ((40, 1000), (400, 50_000), (3, 17)):
@@ -76,7 +86,7 @@ def test_histogram_median_and_density_equal_the_array_versions():
 def test_nearest_within_a_grid_set_matches_brute_force():
     """Two facing rectangles of tiles (pitch 8) plus a ragged shadow edge: more than the
     brute-force limit of pairs, so the boundary search runs."""
-    from estimator._stats import nearest_within
+    from estimator.stats.nearest import nearest_within
 
     yy, xx = np.mgrid[0:60, 0:50]
     lit = np.stack([(yy.ravel() + 0.5) * 8 + 3, (xx.ravel() + 0.5) * 8 + 420], axis=1)

@@ -1,4 +1,4 @@
-"""estimator._stats.median is numpy's median, without loading numpy.ma."""
+"""estimator.stats.robust.median is numpy's median, without loading numpy.ma."""
 
 import subprocess
 import sys
@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from estimator._stats import median
+from estimator.stats.robust import median
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32, np.int64, np.int32, np.uint16])
@@ -27,7 +27,7 @@ def test_median_by_hand_and_of_nan_and_empty():
 
 
 def test_median_does_not_load_numpy_ma():
-    code = ("import sys, numpy as np; from estimator._stats import median; "
+    code = ("import sys, numpy as np; from estimator.stats.robust import median; "
             "median(np.arange(10.0)); print('numpy.ma' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

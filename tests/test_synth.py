@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from estimator import synth
-from estimator.decode import load_linear
 from estimator.errors import InputValueError, OutputExistsError
-from estimator.regions import parse_region_list, rasterize
+from estimator.io.decode import load_linear
+from estimator.measure.regions import parse_region_list, rasterize
 from estimator.sample import sample_dir
+from estimator.synth import scenes as synth
 
 SMALL = synth.SceneSpec(width=128, height=96, occluder_height_px=100)
 NOISELESS = synth.CameraSpec(gain_e_per_dn=None, read_noise_dn=0.0)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from estimator.cli import main
+from estimator.cli.command import main
 
 pytest.importorskip("lensfunpy")
 pytest.importorskip("exiv2")

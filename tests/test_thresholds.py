@@ -1,4 +1,4 @@
-"""Every flag of estimator.flags pinned on both sides of its threshold (issue 19).
+"""Every flag of estimator.measure.flags pinned on both sides of its threshold (issue 19).
 
 Scenes are made to land just below and just above each threshold; the expected
 values are derived independently (camera noise model, hand-computed statistics,
@@ -12,15 +12,17 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import mosaic_image, scene_masks
-from estimator import _stats, flags, synth
-from estimator.bands import image_band
-from estimator.estimators import METHODS
-from estimator.image import LinearImage
-from estimator.measure import ChannelRatio, measure_ratio, region_stats
-from estimator.regions import parse_region_list, to_window_mask
-from estimator.tiles import WindowMask, region_tile_stats
+
+from estimator.colour.bands import image_band
+from estimator.io.image import LinearImage
+from estimator.measure import flags
+from estimator.measure.estimators import METHODS
+from estimator.measure.ratio import ChannelRatio, measure_ratio, region_stats
+from estimator.measure.regions import parse_region_list, to_window_mask
+from estimator.measure.tiles import WindowMask, region_tile_stats
+from estimator.stats import robust as _stats
+from estimator.synth import scenes as synth
 
 BLACK, WHITE = 256, 16383
 RANGE = WHITE - BLACK
@@ -414,11 +416,11 @@ def test_generic_path_on_a_polygon_with_clipped_pixels():
 # ----------------------------------------------- channel band, in units of sigma
 def _band_case(q_r, sd_q):
     """colour_flags on a grey-world mosaic whose R channel's excess ratio is q_r +/- sd_q."""
-    from estimator.bands import band_for_mosaic
-    from estimator.flags import colour_flags
-    from estimator.measure import ChannelRatio
-
     from conftest import mosaic_image
+
+    from estimator.colour.bands import band_for_mosaic
+    from estimator.measure.flags import colour_flags
+    from estimator.measure.ratio import ChannelRatio
 
     cam = synth.CameraSpec()
     img = mosaic_image(np.full((64, 64), 1000, np.uint16), cam)
@@ -438,8 +440,8 @@ def _band_case(q_r, sd_q):
 
 
 def test_channel_band_counts_three_sigma():
-    from estimator.flags import expected_excess_band
-    from estimator.synth import grey_world_matrix
+    from estimator.measure.flags import expected_excess_band
+    from estimator.synth.scenes import grey_world_matrix
 
     lo, _ = expected_excess_band(grey_world_matrix(synth.CameraSpec()))
     sd = 0.05
@@ -450,8 +452,8 @@ def test_channel_band_counts_three_sigma():
 
 def test_channel_band_margin_around_equal_colours():
     """Sun and sky of one colour (q = 1) lie inside, 1 +/- the margin is the edge."""
-    from estimator.flags import CHANNEL_BAND_MARGIN, expected_excess_band
-    from estimator.synth import grey_world_matrix
+    from estimator.measure.flags import CHANNEL_BAND_MARGIN, expected_excess_band
+    from estimator.synth.scenes import grey_world_matrix
 
     lo, hi = expected_excess_band(grey_world_matrix(synth.CameraSpec()))
     assert np.all(lo <= 1 - CHANNEL_BAND_MARGIN + 1e-12) and np.all(hi >= 1 + CHANNEL_BAND_MARGIN - 1e-12)

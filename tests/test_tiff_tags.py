@@ -1,16 +1,15 @@
-"""estimator.tiff_tags reads the decoder's tags as tifffile does, on every TIFF-based file."""
+"""estimator.io.tiff_tags reads the decoder's tags as tifffile does, on every TIFF-based file."""
 
 import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REALDATA
 
-from estimator.decode import load_linear
-from estimator.synth import CameraSpec, dng_bytes
-from estimator.tiff_tags import GPS_NAMES, TAG_NAMES, NotClassicTiff, read_tiff_tags
+from estimator.io.decode import load_linear
+from estimator.io.tiff_tags import GPS_NAMES, TAG_NAMES, NotClassicTiff, read_tiff_tags
+from estimator.synth.scenes import CameraSpec, dng_bytes
 
 tifffile = pytest.importorskip("tifffile")
 SAMPLES = sorted((Path(__file__).resolve().parents[1] / "sample_data").glob("*.dng"))
@@ -31,7 +30,7 @@ def _tifffile_tags(path):
 
 
 def _tagged_dng(path, place):
-    exif = pytest.importorskip("estimator.exif")
+    exif = pytest.importorskip("estimator.io.exif")
     pytest.importorskip("exiv2")
     lat, lon, alt, when, offset = place
     counts = (300 + np.arange(64 * 96).reshape(64, 96) % 3000).astype(np.uint16)

@@ -7,14 +7,13 @@ corrected, so such an image has no raw tile sums; dividing by 1 changes no value
 
 import numpy as np
 import pytest
-
-from estimator import synth
-from estimator.image import LinearImage
-from estimator.measure import measure_ratio
-from estimator.regions import parse_region_list, to_window_mask
-from estimator.tiles import WindowMask, window_tile_sums
-
 from conftest import mosaic_image
+
+from estimator.io.image import LinearImage
+from estimator.measure.ratio import measure_ratio
+from estimator.measure.regions import parse_region_list, to_window_mask
+from estimator.measure.tiles import WindowMask, window_tile_sums
+from estimator.synth import scenes as synth
 
 H, W = 203, 301  # odd: partial tiles at the frame's bottom and right edges
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from estimator import timing
+from estimator.bench import timing
 
 
 def test_peak_memory_of_a_child_is_its_own():
@@ -44,7 +44,7 @@ def test_cpu_time_counts_the_work_not_the_waiting():
 
 
 def test_series_times_every_photo_against_every_decode():
-    from estimator.timing import in_process_series
+    from estimator.bench.timing import in_process_series
     seen, decoded = [], []
     row = in_process_series(["a", "b", "c"], lambda ps: seen.append(list(ps)), decoded.append,
                             repeats=2)
@@ -54,7 +54,7 @@ def test_series_times_every_photo_against_every_decode():
 
 
 def test_the_loop_bench_leaves_its_folder_as_it_found_it(tmp_path):
-    from estimator.bench_processes import loop_row
+    from estimator.bench.processes import loop_row
     (tmp_path / "mine.txt").write_text("keep")
     row = loop_row(tmp_path, 0.05, 3)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]

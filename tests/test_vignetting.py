@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from estimator import vignetting as vg
 from estimator.errors import InputValueError
+from estimator.lens import vignetting as vg
 
 H, W = 240, 360
 PATTERN = np.array([[0, 1], [3, 2]], np.uint8)   # RGGB as channel indices R, G, B, G2

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from estimator import synth
 from estimator.errors import EstimatorError
+from estimator.measure.regions import Rect
 from estimator.pipeline import measure_photo
-from estimator.regions import Rect
+from estimator.synth import scenes as synth
 
 SPEC = synth.SceneSpec(width=400, height=300, vignetting=0.5, occluder_height_px=150, seed=3)
 CAM = synth.CameraSpec(lit_level=0.3)
@@ -64,8 +64,8 @@ def test_lens_profile_from_the_photos_own_metadata_corrects_within_one_percent(t
     """A scene vignetted by the lensfun profile of the lens its EXIF names, measured with it."""
     pytest.importorskip("lensfunpy")
     pytest.importorskip("exiv2")
-    from estimator.exif import write_metadata
-    from estimator.vignetting import lensfun_profile
+    from estimator.io.exif import write_metadata
+    from estimator.lens.vignetting import lensfun_profile
 
     lens = dict(make="Canon", model="Canon EOS 600D", lens_model="Canon EF-S 18-55mm f/3.5-5.6 IS",
                 focal_length_mm=18.0, f_number=5.6)
