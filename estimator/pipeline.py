@@ -107,9 +107,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     meas = replace(meas, flags=meas.flags + tuple(imprecise(stat)) + tuple(implausible(sol)))
     geo = None
     if penumbra:
-        from .penumbra.geometry import (
-            geometric_estimate,  # optional feature: loaded when asked for
-        )
+        from .penumbra.geometry import geometric_estimate  # optional feature: loaded when asked for
         geo = geometric_estimate(image, lit, shadow, meas, sol, model, **penumbra)
         meas = replace(meas, flags=meas.flags + geo.flags)
     return PhotoResult(image=image, measurement=meas, estimate=sol, region_source=region_source,
@@ -222,10 +220,7 @@ def vignetting_gain(image, vignetting, flat=None):
     """(gain or None, what was used) for a photo: a flat frame's gain, the lens profile, none."""
     if vignetting == "none":
         return None, "none"
-    from .lens.vignetting import (  # optional feature, as geometry
-        flat_gain_map,
-        lensfun_profile,
-    )
+    from .lens.vignetting import flat_gain_map, lensfun_profile  # optional feature, as geometry
     if vignetting == "flat":
         f = load_linear(flat, image.mode if image.mode != "linear" else None)
         vals, sat, _ = f.window(0, f.shape[0], 0, f.shape[1])

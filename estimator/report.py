@@ -14,12 +14,7 @@ import textwrap
 
 import numpy as np
 
-from .constants import (
-    FIGURE_FORMATS,
-    SUN_ANGULAR_DIAMETER_RAD,
-    SUN_SOLID_ANGLE_SR,
-    TEXTBOOK_LUMINANCE_RATIO,
-)
+from .constants import FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError
 from .io.atomic import atomic_path
 from .penumbra.profile import edge_profile

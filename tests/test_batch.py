@@ -12,21 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from estimator.batch.results import (
-    COLUMNS,
-    P_CONSISTENT,
-    blank_row,
-    combine,
-    normalize,
-    read_results,
-)
-from estimator.batch.run import (
-    BatchOptions,
-    find_photos,
-    measure_many,
-    measure_row,
-    run_batch,
-)
+from estimator.batch.results import COLUMNS, P_CONSISTENT, blank_row, combine, normalize, read_results
+from estimator.batch.run import BatchOptions, find_photos, measure_many, measure_row, run_batch
 from estimator.cli.command import main
 from estimator.synth import scenes as synth
 

@@ -17,12 +17,7 @@ from estimator.pipeline import measure_photo
 from estimator.sample import sample_path
 from estimator.scene import sun
 from estimator.scene.model import SceneInputs, resolve_scene_model
-from estimator.scene.skyview import (
-    sky_view_boxes,
-    sky_view_canyon,
-    sky_view_from_geometry,
-    sky_view_wall,
-)
+from estimator.scene.skyview import sky_view_boxes, sky_view_canyon, sky_view_from_geometry, sky_view_wall
 from estimator.synth import scenes as synth
 
 pvlib = pytest.importorskip("pvlib")

@@ -5,12 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from estimator.stats.nearest import nearest_distance
-from estimator.stats.robust import (
-    BlockIndex,
-    blocked_var,
-    blocked_var_rows,
-    cluster_var,
-)
+from estimator.stats.robust import BlockIndex, blocked_var, blocked_var_rows, cluster_var
 
 
 def test_cluster_var_small_sample_correction():
@@ -64,11 +59,7 @@ def test_nearest_distance_both_paths(limit):
 def test_histogram_median_and_density_equal_the_array_versions():
     """The raw-count median path gives the pixel path's median exactly, and its density here
     exactly too (on some samples a few ulp apart: test_mut_estimators pins that)."""
-    from estimator.measure.estimators import (
-        _grouped_median,
-        _Histogram,
-        _median_density,
-    )
+    from estimator.measure.estimators import _grouped_median, _Histogram, _median_density
 
     rng = np.random.default_rng(7)
     for n_levels, n in ((40, 1000), (400, 50_000), (3, 17)):

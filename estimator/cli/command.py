@@ -24,20 +24,9 @@ import numpy as np
 
 from .. import __version__
 from ..colour.bands import BANDS
-from ..constants import (
-    FIGURE_FORMATS,
-    SUN_ANGULAR_DIAMETER_RAD,
-    SUN_SOLID_ANGLE_SR,
-    TEXTBOOK_LUMINANCE_RATIO,
-)
+from ..constants import FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, Interrupted
-from ..io.atomic import (
-    check_output,
-    interruptible,
-    quiet_native_stderr,
-    silence_stdout,
-    strict_json,
-)
+from ..io.atomic import check_output, interruptible, quiet_native_stderr, silence_stdout, strict_json
 from ..io.decode import RAW_EXTENSIONS, RAW_MODES
 from ..measure.estimators import METHODS
 from ..measure.regions import parse_rect
@@ -436,10 +425,7 @@ def cmd_measure(args, out):
 
 def _finish_measurement(res, args, out):
     if args.report:
-        from ..report import (  # matplotlib only for figures
-            measurement_figure,
-            save_figure,
-        )
+        from ..report import measurement_figure, save_figure  # matplotlib only for figures
         save_figure(measurement_figure(res), args.report, force=args.force)
     if args.json:
         d = res.to_dict()

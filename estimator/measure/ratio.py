@@ -19,12 +19,7 @@ from ..errors import RegionError
 from ..stats.robust import t_quantile
 from . import estimators
 from ._parallel import both
-from .flags import (
-    colour_flags,
-    illumination_flags,
-    measurement_flags,
-    method_disagreement,
-)
+from .flags import colour_flags, illumination_flags, measurement_flags, method_disagreement
 from .illumination import fit_illumination
 from .tiles import check_disjoint, coarsen, region_tile_stats, texture
 

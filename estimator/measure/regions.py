@@ -20,21 +20,8 @@ import numpy as np
 
 from ..errors import DecodeError, RegionError, SegmentationError
 from ..io.decode import read_mask
-from .blockmap import (
-    binary_opening_cross,
-    distance_to,
-    gaussian_nearest,
-    largest_component,
-    otsu_threshold,
-)
-from .tiles import (
-    TileStats,
-    WindowMask,
-    block_stats,
-    check_disjoint,
-    merge_grid,
-    noise_sigma,
-)
+from .blockmap import binary_opening_cross, distance_to, gaussian_nearest, largest_component, otsu_threshold
+from .tiles import TileStats, WindowMask, block_stats, check_disjoint, merge_grid, noise_sigma
 
 __all__ = ["Rect", "Polygon", "MaskRegion", "AutoRegions", "parse_rect", "parse_region_list",
            "load_mask", "load_regions_file", "parse_regions_document", "check_geometry",

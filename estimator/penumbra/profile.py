@@ -415,9 +415,7 @@ class _Problem:
 
 def _solve(prob, p0, fixed_alpha=None):
     """Weighted least squares; with ``fixed_alpha`` the others only (a profile point)."""
-    from scipy.optimize import (
-        least_squares,  # lazy: ~0.15 s import, only this fit needs it
-    )
+    from scipy.optimize import least_squares  # lazy: ~0.15 s import, only this fit needs it
     lo, hi = prob.lb, prob.ub
     p0 = np.clip(p0, lo, hi)
     if fixed_alpha is None:

@@ -26,13 +26,7 @@ from dataclasses import dataclass, replace
 
 from ..errors import RegionError
 from ..io.atomic import write_text
-from ..measure.regions import (
-    MaskRegion,
-    Polygon,
-    Rect,
-    load_regions_file,
-    parse_regions_document,
-)
+from ..measure.regions import MaskRegion, Polygon, Rect, load_regions_file, parse_regions_document
 from ..scene.model import SceneInputs
 from .live import PhotoSession
 

@@ -164,10 +164,7 @@ class PickerView:
         self.ax.set_ylim(rows, 0)
 
     def _make_selectors(self):
-        from matplotlib.widgets import (  # lazy, as in _pyplot
-            PolygonSelector,
-            RectangleSelector,
-        )
+        from matplotlib.widgets import PolygonSelector, RectangleSelector  # lazy, as in _pyplot
 
         self.rect_selector = RectangleSelector(
             self.ax, self._on_rect, useblit=True, button=[1], minspanx=_DRAG_PX,
@@ -267,9 +264,7 @@ class PickerView:
         dx, dy = event.xdata - x0, event.ydata - y0
         verts = [(x + dx, y + dy) for x, y in self.picker.state.outline(i)]
         if self._ghost is None:  # an outline follows the mouse; measured on release
-            from matplotlib.patches import (
-                Polygon as PolygonPatch,  # lazy, as in _pyplot
-            )
+            from matplotlib.patches import Polygon as PolygonPatch  # lazy, as in _pyplot
 
             self._ghost = self.ax.add_patch(PolygonPatch(verts, closed=True, fill=False,
                                                          edgecolor="white", linewidth=1.5))

@@ -16,11 +16,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from .. import radiometry as rad
-from ..constants import (
-    SUN_ANGULAR_DIAMETER_RAD,
-    SUN_SOLID_ANGLE_SR,
-    TEXTBOOK_LUMINANCE_RATIO,
-)
+from ..constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, InputValueError
 from .skyview import sky_view_from_geometry
 from .sun import incidence_angle, parse_utc_offset, sun_from_metadata

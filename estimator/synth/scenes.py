@@ -26,16 +26,8 @@ from ..errors import InputValueError
 from ..lens.vignetting import lensfun_profile
 from ..measure.regions import parse_region_list, rasterize
 from ..penumbra.profile import disk_visible_fraction_ld
-from .files import (  # noqa: F401
-    OUTPUT_EXTENSIONS,
-    display_encode,
-    dng_bytes,
-    grey_world_matrix,
-    sidecar_path,
-    srgb_encode,
-    write_oiio,
-    write_scene,
-)
+from .files import (OUTPUT_EXTENSIONS, display_encode, dng_bytes, grey_world_matrix,  # noqa: F401
+                    sidecar_path, srgb_encode, write_oiio, write_scene)
 
 __all__ = ["SceneSpec", "CameraSpec", "SyntheticScene", "CFA_PATTERNS", "NOISE_PRESETS",
            "PRESETS", "disk_visible_fraction", "penumbra_width_px", "render_scene",
