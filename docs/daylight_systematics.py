@@ -20,7 +20,7 @@ Markdown tables of:
   candidate thresholds for a coloured_surface flag.
 
 Usage: ``python docs/daylight_systematics.py [--json FILE]`` (needs
-``pip install "estimator[spectral]"``; a few seconds).
+``pip install "sunangle[spectral]"``; a few seconds).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from estimator.pipeline import measure_photo
 from estimator.scene.model import SceneInputs
 from estimator.synth import scenes as synth
 
-pytest.importorskip("colour")  # the spectral world needs estimator[spectral]
+pytest.importorskip("colour")  # the spectral world needs sunangle[spectral]
 
 SPEC = synth.SceneSpec(width=320, height=240, spectrum="daylight", solid_angle_sr=6.8e-5,
                        occluder_height_px=150)

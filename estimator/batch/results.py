@@ -104,7 +104,7 @@ def optional_module(name, extra):
     try:
         return importlib.import_module(name)
     except ImportError:
-        what = f"'estimator[{extra}]'" if extra else name.split(".")[0]
+        what = f"'sunangle[{extra}]'" if extra else name.split(".")[0]
         raise EstimatorError(f"this needs {name.split('.')[0]}: pip install {what}") from None
 
 

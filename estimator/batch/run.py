@@ -9,7 +9,7 @@
   process (``workers=1``), in ``spawn``-started worker processes that keep
   their imports (LibRaw handles do not survive ``fork``; a worker that dies,
   e.g. in the decoder, costs one error row and is replaced), or on an existing
-  Dask cluster (``scheduler="tcp://host:port"``, the ``estimator[dask]`` extra;
+  Dask cluster (``scheduler="tcp://host:port"``, the ``sunangle[dask]`` extra;
   the workers must see the same paths).
 - :func:`run_batch` is ``sunangle batch``: rows go to RESULTS as each photo
   finishes (see :mod:`estimator.batch.results` for the files, the resume rule
@@ -240,7 +240,7 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     scheduler : str or distributed.Client, optional
         Address of a Dask distributed scheduler (``tcp://host:port``), or a
         client of one; the photos are measured on its workers instead
-        (``estimator[dask]``).
+        (``sunangle[dask]``).
     ordered : bool
         Yield in the order of `paths` rather than as the photos finish.
 
@@ -345,7 +345,7 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
     inputs : list of str
         Files, folders and glob patterns (:func:`find_photos`).
     results : str
-        ``.csv``, ``.jsonl`` or ``.parquet`` (``estimator[parquet]``).
+        ``.csv``, ``.jsonl`` or ``.parquet`` (``sunangle[parquet]``).
     options : BatchOptions, optional
     workers, scheduler
         See :func:`measure_many` (default: one worker per core).
@@ -468,7 +468,7 @@ def add_arguments(p):
                    help="photo files, folders (searched recursively) or quoted glob patterns; "
                    "processed in sorted order")
     p.add_argument("-o", "--output", required=True, metavar="RESULTS",
-                   help="results file: .csv, .jsonl or .parquet (estimator[parquet]); one row "
+                   help="results file: .csv, .jsonl or .parquet (sunangle[parquet]); one row "
                    "per photo, written as each finishes")
     p.add_argument("--regions-from", default="sidecar", metavar="sidecar|auto|FILE",
                    help="regions of each photo: its same-stem .json (default; a synth sidecar "
@@ -478,7 +478,7 @@ def add_arguments(p):
                    "process: on 2 cores as fast, but a decoder crash then stops the batch)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="measure on an existing Dask cluster, e.g. tcp://host:8786 "
-                   "(estimator[dask]; its workers must see the same paths)")
+                   "(sunangle[dask]; its workers must see the same paths)")
     p.add_argument("--resume", action="store_true",
                    help="continue RESULTS: skip photos with an ok row of the same size and "
                    "mtime, measure the rest (error rows are retried)")

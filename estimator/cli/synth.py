@@ -81,7 +81,7 @@ def add_synth_arguments(y):
                    help="random seed, a whole number >= 0 (default 0)")
     y.add_argument("--spectrum", choices=synth.SPECTRA,
                    help="daylight: clear-sky sun and sky spectra through a real camera's "
-                   "sensitivities (default without --preset; needs estimator[spectral]); "
+                   "sensitivities (default without --preset; needs sunangle[spectral]); "
                    "grey: one colour for sun and sky, every channel the same ratio")
     y.add_argument("--camera-model", metavar="NAME",
                    help="camera sensitivities for --spectrum daylight (default Nikon 5100 (NPL))")
@@ -98,7 +98,7 @@ def add_synth_arguments(y):
     y.add_argument("--lens", type=_lens, metavar="MAKE|MODEL|LENS|MM|F",
                    help="vignette with this lens's lensfun profile and write its EXIF, e.g. "
                    "'Canon|Canon EOS 600D|Canon EF-S 18-55mm f/3.5-5.6 IS|18|5.6' "
-                   "(needs estimator[lenses]; DNG output)")
+                   "(needs sunangle[lenses]; DNG output)")
     y.add_argument("--write-flat", action="store_true",
                    help="also write STEM_flat.dng: the flat-field frame of this camera and lens")
     y.add_argument("--gps", type=_gps, metavar="LAT,LON[,ALT]",

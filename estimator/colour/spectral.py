@@ -7,7 +7,7 @@ ratios; Y is approximated by the Y row of the inverse of the photo's XYZ->camera
 matrix applied to black-subtracted raw means (inexact: no camera meets the Luther
 condition; ``docs/daylight.md``). :func:`luminance_weights` to
 :func:`channel_excess_ratios` need numpy only; the model side imports colour-science
-and pvlib lazily (``pip install "estimator[spectral]"``). Units: wavelengths [nm]
+and pvlib lazily (``pip install "sunangle[spectral]"``). Units: wavelengths [nm]
 (default grid :data:`WAVELENGTHS_NM`), spectral irradiance [W m-2 nm-1], wavelength
 the last axis of spectra, sensitivities (N, 3); trapezoidal integrals; Y in [lx].
 
@@ -60,7 +60,7 @@ _LIGHT_SOURCE_CCT_K = {17: 2850.0, 3: 2850.0, 24: 3200.0, 23: 5000.0, 20: 5500.0
                        9: 5500.0, 4: 5500.0, 18: 5500.0, 21: 6500.0, 19: 6500.0, 10: 6500.0,
                        22: 7500.0, 11: 7500.0, 12: 6400.0, 13: 5050.0, 14: 4150.0, 2: 4150.0,
                        15: 3525.0, 16: 2925.0}
-_INSTALL_HINT = 'this needs colour-science and pvlib: pip install "estimator[spectral]"'
+_INSTALL_HINT = 'this needs colour-science and pvlib: pip install "sunangle[spectral]"'
 _COLORCHECKER = "BabelColor Average"
 _CANON_5D2 = "Canon EOS 5D Mark II (rawtoaces)"
 

@@ -97,7 +97,7 @@ def _exiv2():
         import exiv2  # lazy: optional extra, only metadata reading and writing need it
     except ImportError:
         raise ImportError('reading and writing photo metadata needs python-exiv2: '
-                          'pip install "estimator[lenses]"') from None
+                          'pip install "sunangle[lenses]"') from None
     return exiv2
 
 

@@ -140,7 +140,7 @@ def _lensfunpy():
     try:
         import lensfunpy  # lazy: optional extra, only lens-profile look-ups need it
     except ImportError:
-        raise ImportError('lens profiles need lensfunpy: pip install "estimator[lenses]"') from None
+        raise ImportError('lens profiles need lensfunpy: pip install "sunangle[lenses]"') from None
     return lensfunpy
 
 

@@ -1,7 +1,7 @@
 """Where the sun is: solar position from time and place, and incidence on a tilted surface.
 
 The solar position is NREL's SPA as implemented by pvlib (an optional extra:
-``pip install 'estimator[sun]'``). Times must carry a time zone: EXIF
+``pip install 'sunangle[sun]'``). Times must carry a time zone: EXIF
 capture times are local camera time, so the caller states the UTC offset.
 
 References
@@ -49,7 +49,7 @@ def _pvlib():
         from pvlib import solarposition
     except ImportError:
         raise EstimatorError("the sun's position from time and place needs pvlib: "
-                             "pip install 'estimator[sun]' (or give --sun-zenith)") from None
+                             "pip install 'sunangle[sun]' (or give --sun-zenith)") from None
     return solarposition
 
 

@@ -84,7 +84,7 @@ class SceneSpec:
     spectrum : {'grey', 'daylight'}
         ``grey``: sun and sky of one colour, every channel sees the same ratio.
         ``daylight``: clear-sky SPCTRL2 sun and sky spectra through `camera_model`'s
-        sensitivities onto `surface` (needs ``estimator[spectral]``); the ratio
+        sensitivities onto `surface` (needs ``sunangle[spectral]``); the ratio
         is then the illuminance (CIE Y) ratio and the channels differ.
     camera_model : str
         Camera sensitivities (:func:`estimator.colour.spectral.camera_names`).
@@ -98,7 +98,7 @@ class SceneSpec:
     blur_px : float
         Lens blur of the penumbra: Gaussian sd across the edge (0 = sharp). [px]
     lens : (make, model, lens model, focal length [mm], f-number) or None
-        Vignette with this lens's lensfun profile (needs ``estimator[lenses]``); the
+        Vignette with this lens's lensfun profile (needs ``sunangle[lenses]``); the
         DNG then carries these EXIF tags, so the correction finds the same profile.
     """
 
