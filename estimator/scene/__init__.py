@@ -8,4 +8,6 @@ __getattr__, __dir__, __all__ = attach(__name__, {
               "solve"],
     "sun": ["sun_position", "sun_from_metadata", "incidence_angle"],
     "skyview": ["sky_view_from_geometry"],
+    "sky": ["parse_sky", "relative_luminance", "CIE_SKY_TYPES"],
+    "occluders": ["sky_fraction", "SkyFraction"],
 })

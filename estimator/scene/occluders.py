@@ -1,0 +1,255 @@
+"""What an occluder hides from a patch: the sky fraction F and view factor V by quadrature.
+
+``F = (sky irradiance the patch receives) / (horizontal irradiance of the whole sky)``;
+for a uniform sky ``F = V``, the visible part of the projected hemisphere. Both are sums
+over one fixed grid of directions (midpoints in zenith angle and azimuth, weights
+``cos Z sin Z dZ dA``), against the occluders' ``blocked`` masks, so the two agree to
+the last bit on a uniform sky and each costs a few ms (cached per geometry and sun).
+
+Coordinates: the patch at the origin, x east, y north, z up, metres; azimuths east of
+north. An occluder without a position is placed relative to the sun: towards it for the
+shadow patch (which it shades), away from it for the lit patch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import InputValueError
+from .sky import relative_luminance, sky_label
+
+__all__ = ["KINDS", "direction_grid", "plate_blocked", "pole_blocked", "wall_blocked",
+           "boxes_blocked", "blocked_mask", "SkyFraction", "sky_fraction", "placed",
+           "sun_hidden"]
+
+#: Geometry kinds a side may hold; each value's keys (required, optional).
+KINDS = {
+    "wall": (("height", "distance"), ("azimuth",)),
+    "canyon": (("height1", "distance1", "height2", "distance2"), ("azimuth",)),
+    "plate": (("width", "length", "height"), ("x", "y", "azimuth")),
+    "pole": (("diameter", "height", "distance"), ("azimuth",)),
+    "boxes": ((), ()),
+    "sky_view": ((), ()),
+}
+
+#: Default quadrature: 256 zenith x 512 azimuth midpoints (0.35 deg x 0.70 deg).
+N_ZENITH, N_AZIMUTH = 256, 512
+
+
+@lru_cache(maxsize=4)
+def direction_grid(n_zenith=N_ZENITH, n_azimuth=N_AZIMUTH):
+    """(zenith, azimuth, dx, dy, dz, weights) of the upper hemisphere; weights sum to 1.
+
+    Weights are the projected solid angle of each cell over pi, so ``sum(w * L * seen)
+    / sum(w * L)`` is the fraction of a horizontal patch's sky irradiance it receives.
+    """
+    z = (np.arange(n_zenith) + 0.5) * (math.pi / 2 / n_zenith)
+    a = (np.arange(n_azimuth) + 0.5) * (2 * math.pi / n_azimuth)
+    zz, aa = np.meshgrid(z, a, indexing="ij")
+    sz = np.sin(zz)
+    dx, dy, dz = sz * np.sin(aa), sz * np.cos(aa), np.cos(zz)
+    w = dz * sz
+    w /= w.sum()
+    out = (zz, aa, dx, dy, dz, w)
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
+# ------------------------------------------------------------------ masks
+def plate_blocked(dx, dy, dz, width, length, height, x=0.0, y=0.0, azimuth_rad=0.0):
+    """Rays from the origin that hit a horizontal width x length plate at `height`.
+
+    The plate is centred at (x, y); its length runs along `azimuth_rad` (east of north).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dz > 0, height / dz, np.inf)
+        px, py = t * dx - x, t * dy - y
+    ca, sa = math.cos(azimuth_rad), math.sin(azimuth_rad)
+    along = px * sa + py * ca           # along the length axis
+    across = px * ca - py * sa
+    return (dz > 0) & (np.abs(along) <= length / 2) & (np.abs(across) <= width / 2)
+
+
+def pole_blocked(dx, dy, dz, diameter, height, distance, azimuth_rad=0.0):
+    """Rays from the origin that hit a vertical cylinder of `diameter` and `height` whose
+    axis stands `distance` away at `azimuth_rad`."""
+    r = diameter / 2
+    cx, cy = distance * math.sin(azimuth_rad), distance * math.cos(azimuth_rad)
+    s = np.hypot(dx, dy)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux, uy = dx / s, dy / s
+        along = cx * ux + cy * uy            # horizontal distance to the closest approach
+        perp2 = (cx * cx + cy * cy) - along**2
+        t_in = along - np.sqrt(np.maximum(r * r - perp2, 0.0))  # horizontal distance of entry
+        rise = dz / s                        # height gained per horizontal metre
+    return (s > 0) & (perp2 <= r * r) & (t_in >= 0) & (t_in * rise < height)
+
+
+def wall_blocked(dx, dy, dz, height, distance, azimuth_rad=0.0):
+    """Rays that hit an infinite wall of `height` whose face is `distance` away at
+    `azimuth_rad` (the direction from the patch to the wall)."""
+    n = dx * math.sin(azimuth_rad) + dy * math.cos(azimuth_rad)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = np.where(n > 0, distance / n * dz, np.inf)  # height of the ray at the wall
+    return (n > 0) & (reach < height)
+
+
+def boxes_blocked(dx, dy, dz, boxes):
+    """Rays that hit any of the boxes ``(x0, x1, y0, y1, height)`` standing on the ground."""
+    blocked = np.zeros(np.broadcast(dx, dy, dz).shape, bool)
+    for box in boxes:
+        x0, x1, y0, y1, h = (float(v) for v in box)
+        if x1 <= x0 or y1 <= y0 or h <= 0:
+            raise InputValueError(f"box {box!r} must have x0 < x1, y0 < y1 and height > 0")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx0, tx1 = x0 / dx, x1 / dx
+            ty0, ty1 = y0 / dy, y1 / dy
+            t_in = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
+            t_out = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+            # rays parallel to a slab: inside it for all t, or never
+            t_in = np.where(dx == 0, np.where((x0 <= 0) & (0 <= x1), t_in, np.inf), t_in)
+            t_in = np.where(dy == 0, np.where((y0 <= 0) & (0 <= y1), t_in, np.inf), t_in)
+        t_in = np.maximum(t_in, 0.0)
+        blocked |= (t_in < t_out) & (t_in * dz < h)  # enters the footprint below the box top
+    return blocked
+
+
+# ---------------------------------------------------------------- placing
+def _angle(v, default):
+    return default if v is None else math.radians(float(v))
+
+
+def placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad):
+    """The occluder's numbers with its position filled in from the sun where not given.
+
+    Returns a dict of the mask function's keyword arguments (angles in radians).
+    """
+    toward = sun_azimuth_rad if side == "shadow" else sun_azimuth_rad + math.pi
+    if kind == "wall":
+        return dict(height=float(v["height"]), distance=float(v["distance"]),
+                    azimuth_rad=_angle(v.get("azimuth"), toward))
+    if kind == "pole":
+        return dict(diameter=float(v["diameter"]), height=float(v["height"]),
+                    distance=float(v["distance"]), azimuth_rad=_angle(v.get("azimuth"), toward))
+    if kind == "plate":
+        h = float(v["height"])
+        if ("x" in v) != ("y" in v):
+            raise InputValueError("a plate's position needs both x and y (metres east and north "
+                                  "of the patch), or neither")
+        if "x" not in v and side == "lit":
+            raise InputValueError("a plate over the lit patch needs its position x, y (metres "
+                                  "east and north of the patch)")
+        off = h * math.tan(sun_zenith_rad)  # the shadow patch: the plate on the line to the sun
+        x = float(v["x"]) if "x" in v else off * math.sin(sun_azimuth_rad)
+        y = float(v["y"]) if "y" in v else off * math.cos(sun_azimuth_rad)
+        return dict(width=float(v["width"]), length=float(v["length"]), height=h, x=x, y=y,
+                    azimuth_rad=_angle(v.get("azimuth"), sun_azimuth_rad))
+    raise InputValueError(f"no placement for geometry kind {kind!r}")
+
+
+def blocked_mask(spec, side, dirs, sun_zenith_rad=0.0, sun_azimuth_rad=0.0):
+    """The blocked mask of a side's geometry entry over directions ``dirs = (dx, dy, dz)``."""
+    (kind, v), = spec.items()
+    dx, dy, dz = dirs
+    if kind == "boxes":
+        return boxes_blocked(dx, dy, dz, v)
+    if kind == "canyon":
+        az = _angle(v.get("azimuth"), sun_azimuth_rad if side == "shadow" else sun_azimuth_rad + math.pi)
+        return (wall_blocked(dx, dy, dz, float(v["height1"]), float(v["distance1"]), az)
+                | wall_blocked(dx, dy, dz, float(v["height2"]), float(v["distance2"]), az + math.pi))
+    fn = {"wall": wall_blocked, "pole": pole_blocked, "plate": plate_blocked}[kind]
+    return fn(dx, dy, dz, **placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad))
+
+
+def sun_hidden(spec, side, sun_zenith_rad, sun_azimuth_rad):
+    """Whether the geometry hides the sun's centre from the patch."""
+    d = (np.array([math.sin(sun_zenith_rad) * math.sin(sun_azimuth_rad)]),
+         np.array([math.sin(sun_zenith_rad) * math.cos(sun_azimuth_rad)]),
+         np.array([math.cos(sun_zenith_rad)]))
+    return bool(blocked_mask(spec, side, d, sun_zenith_rad, sun_azimuth_rad)[0])
+
+
+def needs_sun_azimuth(spec):
+    """True when the geometry fixes positions of its own (then the sun's azimuth matters)."""
+    (kind, v), = spec.items()
+    return kind == "boxes" or isinstance(v, dict) and any(k in v for k in ("azimuth", "x"))
+
+
+# ---------------------------------------------------------------- fractions
+@dataclass(frozen=True)
+class SkyFraction:
+    """A patch's sky fraction F (under the sky asked for) and view factor V (uniform sky)."""
+
+    fraction: float
+    view_factor: float
+    sun_hidden: bool
+
+
+@lru_cache(maxsize=32)
+def _sky_weights(sky, sun_zenith_rad, sun_azimuth_rad):
+    zz, aa, _, _, _, w = direction_grid()
+    if sky == "uniform":
+        return w
+    lum = w * relative_luminance(sky, zz, aa, sun_zenith_rad, sun_azimuth_rad)
+    lum /= lum.sum()
+    lum.setflags(write=False)
+    return lum
+
+
+@lru_cache(maxsize=64)
+def _fractions(spec_json, side, skies, sun_zenith_rad, sun_azimuth_rad):
+    spec = json.loads(spec_json)
+    _, _, dx, dy, dz, w = direction_grid()
+    seen = ~blocked_mask(spec, side, (dx, dy, dz), sun_zenith_rad, sun_azimuth_rad)
+    v = float(w[seen].sum())
+    fs = tuple(float(_sky_weights(s, sun_zenith_rad, sun_azimuth_rad)[seen].sum()) for s in skies)
+    return v, fs
+
+
+def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=0.0):
+    """F and V of one side's geometry entry (``{"plate": {...}}`` etc.) under a sky.
+
+    Parameters
+    ----------
+    spec : dict
+        One side's entry of the regions file's geometry (not ``sky_view``).
+    side : {'lit', 'shadow'}
+        Which patch it is (where an occluder without a position goes).
+    sky : 'uniform' or int
+        As :func:`estimator.scene.sky.parse_sky` returns it.
+    sun_zenith_rad, sun_azimuth_rad : float
+        The sun's position in the geometry's frame. [rad]
+
+    Returns
+    -------
+    SkyFraction
+    """
+    key = json.dumps(spec, sort_keys=True)
+    zs, az = float(sun_zenith_rad), float(sun_azimuth_rad) % (2 * math.pi)
+    v, (f,) = _fractions(key, side, (sky,), zs, az)
+    return SkyFraction(f, v, sun_hidden(spec, side, zs, az))
+
+
+def describe(spec):
+    """A short name of a geometry entry for the model's reason."""
+    (kind, v), = spec.items()
+    if kind == "plate":
+        return f"plate {v['width']:g} x {v['length']:g} m at {v['height']:g} m"
+    if kind == "pole":
+        return f"pole {v['diameter']:g} m wide, {v['height']:g} m high at {v['distance']:g} m"
+    if kind == "wall":
+        return f"wall H={v['height']:g} m at d={v['distance']:g} m"
+    if kind == "canyon":
+        return "street canyon"
+    if kind == "boxes":
+        return f"{len(v)} box occluder(s)"
+    return kind
+
+
+__all__ += ["needs_sun_azimuth", "describe", "sky_label"]
