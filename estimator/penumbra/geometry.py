@@ -40,10 +40,15 @@ class GeometricEstimate:
     flags: tuple
     pitch_px: int = 1                 # frame pixels per profile pixel
     profile: object = None            # estimator.penumbra.profile.Profile, for the report
+    cos_lat: float = 1.0              # the fitted (projected) radius -> the true one
+
+    def _true_radius(self, a):
+        """The sun's radius [rad] from the one fitted across the edge (1/cos_lat wider)."""
+        return a if self.cos_lat == 1.0 else math.asin(min(1.0, self.cos_lat * math.sin(a)))
 
     def to_dict(self):
-        a = self.fit.alpha_rad
-        ci = self.fit.alpha_ci_rad
+        a = self._true_radius(self.fit.alpha_rad) if self.fit.alpha_rad is not None else None
+        ci = tuple(map(self._true_radius, self.fit.alpha_ci_rad)) if self.fit.alpha_ci_rad else None
         return {
             "geometric_solid_angle_sr": self.solid_angle_sr,
             "geometric_solid_angle_ci_sr": list(self.solid_angle_ci_sr) if self.solid_angle_ci_sr else None,
@@ -140,4 +145,4 @@ def geometric_estimate(image, lit, shadow, measurement, estimate, model, *, occl
         flag = geometry_disagreement(estimate.solid_angle_sr, estimate.solid_angle_ci_sr, omega,
                                      omega_ci)
         flags += (flag,) if flag else ()
-    return GeometricEstimate(fit, omega, omega_ci, k, k_ci, flags, pitch, profile)
+    return GeometricEstimate(fit, omega, omega_ci, k, k_ci, flags, pitch, profile, cos_lat)
