@@ -148,8 +148,37 @@ def test_method_disagreement_message():
 
 def test_implausible_message():
     msg = _one(flags.implausible(_est(om=2.5e-3)), "implausible_solid_angle")
-    assert "the solid angle 0.0025 sr is outside 1e-06-0.001 sr" in msg
-    assert "6.8e-05 sr" in msg and "--luminance-ratio" in msg
+    assert "the solid angle 0.0025 sr is 37x the real sun's (6.79e-05 sr)" in msg
+    assert "outside the 0.2x-5x that the K of real skies allows" in msg
+    assert "--luminance-ratio" in msg and "the regions (" in msg
+
+
+def _solved(om, ratio, k=300_000.0, zenith_deg=0.0, source="assumed"):
+    model = NS(incidence_rad=math.radians(zenith_deg), incidence_source=source)
+    return NS(solid_angle_sr=om, ratio=ratio, luminance_ratio=k, model=model, sun=None)
+
+
+def test_implausible_names_what_to_check():
+    # 0.08x the real sun with the zenith assumed: K would have to be 0.08 x 300,000, the
+    # sun 85.4 deg from the zenith (cos = 0.08), or the shadow is faint
+    msg = _one(flags.implausible(_solved(0.08 * 6.79e-5, 1.52)), "implausible_solid_angle")
+    assert "0.08x the real sun's" in msg
+    assert "a ratio of 1.52 is a faint shadow" in msg and "`sunangle pick`" in msg
+    assert "incidence 0.0 deg assumed; the real sun needs 85.4 deg" in msg
+    assert "--sun-zenith" in msg
+    assert "K (--luminance-ratio 3e+05; the real sun needs 2.4e+04)" in msg
+    # 6x with the zenith assumed: a lower sun would only make it larger, so no angle advice
+    msg = _one(flags.implausible(_solved(6 * 6.79e-5, 60.0)), "implausible_solid_angle")
+    assert "a deep shadow" in msg and "--sky-view-shadow" in msg
+    assert "sun angle" not in msg and "the real sun needs 1.8e+06" in msg
+    # 6x with a given zenith of 80 deg: a higher sun (cos 0.174 x 6 = 1.04 > 1) cannot do it;
+    # at 85 deg (cos 0.0872 x 6 = 0.523) it can: 58.4 deg
+    assert "sun angle" not in _one(flags.implausible(_solved(6 * 6.79e-5, 60.0, zenith_deg=80,
+                                                              source="the user")), "implausible_solid_angle")
+    msg = _one(flags.implausible(_solved(6 * 6.79e-5, 60.0, zenith_deg=85, source="the user")),
+               "implausible_solid_angle")
+    assert "incidence 85.0 deg given; the real sun needs 58.5 deg" in msg
+    assert "--sun-zenith" not in msg
 
 
 def test_imprecise_message():

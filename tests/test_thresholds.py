@@ -15,6 +15,7 @@ import pytest
 from conftest import mosaic_image, scene_masks
 
 from estimator.colour.bands import image_band
+from estimator.constants import SUN_SOLID_ANGLE_SR
 from estimator.io.image import LinearImage
 from estimator.measure import flags
 from estimator.measure.estimators import METHODS
@@ -261,11 +262,11 @@ def test_imprecise(half, flagged):
     assert flags.imprecise(_est(0, om=om, ci=None)) == []
 
 
-@pytest.mark.parametrize("om, flagged", [(0.99e-6, True), (1.0e-6, False), (1.01e-6, False),
-                                         (6.8e-5, False), (0.99e-3, False), (1.0e-3, False),
-                                         (1.01e-3, True)])
-def test_implausible_solid_angle(om, flagged):
-    got = flags.implausible(_est(0, om=om))
+@pytest.mark.parametrize("factor, flagged", [(0.08, True), (0.199, True), (0.201, False),
+                                             (1.0, False), (4.99, False), (5.01, True)])
+def test_implausible_solid_angle(factor, flagged):
+    # PLAUSIBLE_SUN_FACTOR: 0.2x-5x the real sun (0.08x is the Kodak photo of issue 26)
+    got = flags.implausible(_est(0, om=factor * SUN_SOLID_ANGLE_SR))
     assert [f.name for f in got] == (["implausible_solid_angle"] if flagged else [])
 
 

@@ -13,13 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..colour.spectral import channel_excess_ratios, surface_chroma_duv, xy_to_xyz
+from ..constants import SUN_SOLID_ANGLE_SR
 
 __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "CHANNEL_BAND_MARGIN", "colour_flags", "expected_excess_band",
            "GRADIENT_DELTA_BIC", "MIN_EFFECT", "PENUMBRA_STEP", "MIXED_TEXTURE",
            "MIXED_TEXTURE_GAP", "DISAGREEMENT_MIN", "IMPRECISE",
            "measurement_flags", "illumination_flags", "method_disagreement", "imprecise",
-           "implausible", "PLAUSIBLE_SOLID_ANGLE_SR"]
+           "implausible", "PLAUSIBLE_SUN_FACTOR"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
 #: fewer than 10 tiles the cluster variance has under 9 degrees of freedom.
@@ -204,21 +205,54 @@ def method_disagreement(edge, means):
     return []
 
 
-#: Solid angles no real sun gives, seen from any planet a photo could be taken on with
-#: a clear sky (the sun from Earth: 6.8e-5 sr; from Mercury at perihelion 5.6e-4 sr,
-#: from Mars 2.9e-5 sr). [sr]
-PLAUSIBLE_SOLID_ANGLE_SR = (1e-6, 1e-3)
+#: Plausible solid angles as multiples of the real sun's (6.8e-5 sr from Earth): the K of
+#: real skies spans about 0.2x-5x the textbook 300,000 (a hazy or bright sky to a deep blue
+#: one), so an estimate outside this band is not explained by K's uncertainty alone.
+PLAUSIBLE_SUN_FACTOR = (0.2, 5.0)
 
 
 def implausible(estimate):
-    """`implausible_solid_angle` when the estimate is far outside what a real sun gives."""
-    lo, hi = PLAUSIBLE_SOLID_ANGLE_SR
+    """`implausible_solid_angle` when the estimate is outside 0.2x-5x the real sun, naming what
+    to check: K, the sun angle or the regions, with the value each would need."""
+    sun = getattr(estimate, "sun", None)
+    sun_sr = sun.solid_angle_sr if sun is not None else SUN_SOLID_ANGLE_SR
     om = estimate.solid_angle_sr
-    if lo <= om <= hi:
+    f = om / sun_sr
+    lo, hi = PLAUSIBLE_SUN_FACTOR
+    if lo <= f <= hi:
         return []
-    return [Flag("implausible_solid_angle", f"the solid angle {om:.3g} sr is outside "
-                 f"{lo:g}-{hi:g} sr, where no real sun lies (ours: 6.8e-05 sr): check K "
-                 "(--luminance-ratio), the sun angle and the regions")]
+    return [Flag("implausible_solid_angle", f"the solid angle {om:.3g} sr is {f:.2g}x the real "
+                 f"sun's ({sun_sr:.3g} sr), outside the {lo:g}x-{hi:g}x that the K of real skies "
+                 f"allows: check {'; '.join(_implausible_checks(estimate, f))}")]
+
+
+def _implausible_checks(estimate, f):
+    """What could move the estimate by the factor `f` and how far, most likely first."""
+    model = getattr(estimate, "model", None)
+    k = getattr(estimate, "luminance_ratio", None)
+    r = getattr(estimate, "ratio", None)
+    what = f"a ratio of {r:.3g} is " if r is not None else "this is "
+    if f < 1:
+        what += ("a faint shadow: the shadow region catches sun or light reflected from nearby, "
+                 "the lit one is partly shaded, or they are not one surface in sun and shade; "
+                 "redraw them with `sunangle pick`")
+    else:
+        what += ("a deep shadow: the shadow's sky is hidden (give --sky-view-shadow) or the "
+                 "shadow region is a darker material than the lit one")
+    out = [f"the regions ({what})"]
+    if model is not None:
+        cos_i = math.cos(model.incidence_rad)
+        need = cos_i * f  # Omega goes as 1/cos(i): the cosine that gives the real sun
+        if need <= 1.0:
+            what = ("assumed" if model.incidence_source == "assumed" else "given")
+            hint = " (give --sun-zenith, or the photo's time and place)" if what == "assumed" else ""
+            out.append(f"the sun angle (incidence {math.degrees(model.incidence_rad):.1f} deg "
+                       f"{what}; the real sun needs {math.degrees(math.acos(need)):.1f} deg){hint}")
+    if k is not None:
+        out.append(f"K (--luminance-ratio {k:.3g}; the real sun needs {k * f:.3g})")
+    else:
+        out.append("K (--luminance-ratio)")
+    return out
 
 
 def imprecise(estimate):
