@@ -15,6 +15,7 @@ from .measure.ratio import measure_ratio
 from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
 from .scene.model import SceneInputs, choose_scene_model, resolve_scene_model, solve
+from .scene.sun import real_sun_from_metadata
 
 __all__ = ["PhotoResult", "measure_photo", "measure_image"]
 
@@ -62,7 +63,7 @@ class PhotoResult:
 
 def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK_LUMINANCE_RATIO,
                   luminance_ratio_ci=None, model=None, region_source="user", auto=None,
-                  truth=None, band="luminance", vignetting="none", penumbra=None):
+                  truth=None, band="luminance", vignetting="none", penumbra=None, real_sun=None):
     """Measure a LinearImage with given WindowMasks and solve for the solid angle.
 
     Parameters
@@ -86,8 +87,12 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
     penumbra : dict, optional
         ``occluder_height_m``, ``ground_scale_m_per_px`` and optionally ``blur_px``:
         fit the penumbra for the sun's size without K (:mod:`estimator.penumbra.geometry`).
+    real_sun : RealSun, optional
+        The real sun compared with; default: on the photo's capture date, else the mean sun.
     """
     model = model or choose_scene_model()
+    if real_sun is None:
+        real_sun = real_sun_from_metadata(image.metadata)
     est = estimators.get(method)
     excluded = auto.n_clipped_blocks * auto.block**2 if auto is not None else 0
     kw = {}
@@ -100,7 +105,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
                          sky_view_shadow=model.sky_view_shadow, excluded_clipped=excluded,
                          band=band, **kw)
     sol = solve(meas.ratio, luminance_ratio, ratio_ci=meas.ratio_ci,
-                luminance_ratio_ci=luminance_ratio_ci, model=model)
+                luminance_ratio_ci=luminance_ratio_ci, model=model, real_sun=real_sun)
     # precision is judged without the band's systematic (a floor every luminance has)
     stat = solve(meas.ratio, luminance_ratio, ratio_ci=meas.ratio_ci_statistical,
                  luminance_ratio_ci=luminance_ratio_ci, model=model)
@@ -186,7 +191,8 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     return measure_image(image, lit_wm, shadow_wm, method=method, luminance_ratio=luminance_ratio,
                          luminance_ratio_ci=luminance_ratio_ci, model=model,
                          region_source=source, auto=found, truth=truth, band=band,
-                         vignetting=vignetting_used, penumbra=penumbra)
+                         vignetting=vignetting_used, penumbra=penumbra,
+                         real_sun=real_sun_from_metadata(image.metadata, scene.utc_offset))
 
 
 #: Vignetting corrections `measure_photo` knows.

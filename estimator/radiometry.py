@@ -46,6 +46,9 @@ __all__ = [
     "luminance_ratio_from",
     "solid_angle_interval",
     "no_signal_ratio",
+    "shadow_depth_stops",
+    "sun_share_of_lit",
+    "luminance_ratio_interval",
 ]
 
 
@@ -340,6 +343,40 @@ def solid_angle_interval(ratio_ci, luminance_ratio_ci, incidence_rad=0.0, sky_vi
             f"{vl / vs:.4g} (V_lit/V_shadow): no sun signal")
     lo = 0.0 if r_lo * vs <= vl else sun_solid_angle(r_lo, k_hi, t, vl, vs)
     hi = sun_solid_angle(r_hi, k_lo, t, vl, vs)
+    return (float(lo), float(hi))
+
+
+def shadow_depth_stops(ratio):
+    """How much darker the shadow is, in photographic stops: log2 r (r = 5: 2.32). [EV]"""
+    r = _as_float("lit/shadow ratio", ratio, minimum=0.0, inclusive_min=False)
+    return _out(np.log2(r))
+
+
+def sun_share_of_lit(ratio, sky_view_lit=1.0, sky_view_shadow=1.0):
+    """The sun's share of the lit patch's illuminance: ``1 - V_lit / (r V_shadow)``.
+
+    The shadow's light is the sky's (``pi L_sky V_shadow``); the lit patch gets the
+    sky's ``pi L_sky V_lit`` plus the sun, so the rest of ``r`` times the shadow is sun:
+    80 % for the seed's r = 5. Negative when the shadow is no darker than sky light. [unitless]
+    """
+    r = _as_float("lit/shadow ratio", ratio, minimum=0.0, inclusive_min=False)
+    _, _, vl, vs = _scene(1.0, 0.0, sky_view_lit, sky_view_shadow)
+    return _out(1.0 - vl / (r * vs))
+
+
+def luminance_ratio_interval(ratio_ci, solid_angle_ci_sr, incidence_rad=0.0, sky_view_lit=1.0,
+                             sky_view_shadow=1.0):
+    """Interval of the K implied by intervals of r and of the sun's solid angle.
+
+    K grows with r and falls with Omega: ``(K(r_lo, Omega_hi), K(r_hi, Omega_lo))``;
+    the lower bound is 0 where r_lo allows no sun. [unitless]
+    """
+    r_lo, r_hi = (float(v) for v in _pair("ratio interval", ratio_ci))
+    o_lo, o_hi = (float(v) for v in _pair("solid-angle interval", solid_angle_ci_sr))
+    _, t, vl, vs = _scene(1.0, incidence_rad, sky_view_lit, sky_view_shadow)
+    vl, vs = float(vl), float(vs)
+    hi = luminance_ratio_from(r_hi, o_lo, t, vl, vs)
+    lo = 0.0 if r_lo * vs <= vl else luminance_ratio_from(r_lo, o_hi, t, vl, vs)
     return (float(lo), float(hi))
 
 

@@ -14,7 +14,7 @@ import textwrap
 
 import numpy as np
 
-from .constants import FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from .constants import FIGURE_FORMATS, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError
 from .io.atomic import atomic_path
 from .penumbra.profile import edge_profile
@@ -274,15 +274,15 @@ def _sun_panel(ax, est, m, truth):
     ax.set_yticks([])
     ax.errorbar([om], [0.82], xerr=[[om - ci[0]], [ci[1] - om]] if ci else None, fmt="o",
                 color="0.1", capsize=5, ms=8, label="this photo", gid="solid-angle")
-    ax.axvline(SUN_SOLID_ANGLE_SR, color=COLORS["sun"], ls="--", lw=1.5,
-               label=f"real sun {SUN_SOLID_ANGLE_SR:.3g} sr")
+    sun = est.sun.solid_angle_sr  # on the photo's day when known
+    ax.axvline(sun, color=COLORS["sun"], ls="--", lw=1.5, label=f"real sun {sun:.3g} sr")
     ax.axvline(4 * math.pi / TEXTBOOK_LUMINANCE_RATIO, color=COLORS["textbook"], ls=":", lw=2,
                label="textbook 4\u03c0/300000")
     if truth and "solid_angle_sr" in truth:
         ax.axvline(truth["solid_angle_sr"], color=COLORS["truth"], lw=2, alpha=0.7,
                    label="truth (synthetic)")
-    lo = min(om if not ci else ci[0], SUN_SOLID_ANGLE_SR, 4 * math.pi / 3e5)
-    hi = max(om if not ci else ci[1], SUN_SOLID_ANGLE_SR)
+    lo = min(om if not ci else ci[0], sun, 4 * math.pi / 3e5)
+    hi = max(om if not ci else ci[1], sun)
     ax.set_xlim(max(0.0, lo - 0.25 * (hi - lo) - 1e-6), hi + 0.25 * (hi - lo) + 1e-6)
     ax.set_ylim(0, 1)
     ax.set_xlabel("sun solid angle \u03a9 [sr]")
@@ -291,7 +291,7 @@ def _sun_panel(ax, est, m, truth):
     lines = [
         f"\u03a9 = {om:.4g} sr" + (f"  [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else ""),
         f"angular diameter {d['angular_diameter_deg']:.4f} deg (real sun "
-        f"{math.degrees(SUN_ANGULAR_DIAMETER_RAD):.3f} deg); {d['relative_to_sun']:.3f} x the real sun",
+        f"{d['real_sun_angular_diameter_deg']:.4f} deg); {d['relative_to_sun']:.3f} x the real sun",
         f"model: {d['model']}: {d['model_reason']}",
         f"K = {d['luminance_ratio']:.6g}",
         "flags: " + (", ".join(m.flag_names) if m.flags else "none"),

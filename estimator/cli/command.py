@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import datetime
 import errno
 import math
 import os
@@ -24,7 +25,7 @@ import numpy as np
 
 from .. import __version__
 from ..colour.bands import BANDS
-from ..constants import FIGURE_FORMATS, SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from ..constants import FIGURE_FORMATS, TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, Interrupted
 from ..io.atomic import check_output, interruptible, quiet_native_stderr, silence_stdout, strict_json
 from ..io.decode import RAW_EXTENSIONS, RAW_MODES
@@ -32,7 +33,7 @@ from ..measure.estimators import METHODS
 from ..measure.regions import parse_rect
 from ..pipeline import VIGNETTING, measure_photo, pitfall_results, pitfall_summary
 from ..scene.model import MODELS, SceneInputs, choose_scene_model, solve
-from ..scene.sun import parse_utc_offset
+from ..scene.sun import parse_utc_offset, real_sun
 from .args import (
     DEG,
     EXIT_BAD_INPUT,
@@ -188,7 +189,17 @@ def _add_solve(s):
                    required=True, help="lit/shadow ratio")
     s.add_argument("--ratio-ci", type=number("a ratio bound", 0, 1e7, lo_open=True), nargs=2,
                    metavar=("LO", "HI"), help="interval of the ratio to propagate (must hold it)")
+    s.add_argument("--date", type=_date, metavar="YYYY-MM-DD", help="the day of the photo: the "
+                   "real sun's size from the Earth-Sun distance (default: the mean sun, with the "
+                   "year's range as its interval)")
     _scene_args(s)
+
+
+def _date(text):
+    try:
+        return datetime.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--date must be a day as YYYY-MM-DD, got {text!r}") from None
 
 
 def _add_synth(y):
@@ -311,13 +322,33 @@ def _print_estimate(est, out):
     print(f"solid angle:       {d['solid_angle_sr']:.4g} sr  {_fmt_ci(ci, '.4g')}", file=out)
     print(f"angular diameter:  {d['angular_diameter_deg']:.4f} deg  "
           f"{_fmt_ci(d['angular_diameter_ci_deg'], '.4f')}", file=out)
-    print(f"real sun:          {SUN_SOLID_ANGLE_SR:.3g} sr, "
-          f"{math.degrees(SUN_ANGULAR_DIAMETER_RAD):.3f} deg  -> estimate is "
+    print(f"real sun:          {d['real_sun_solid_angle_sr']:.4g} sr, "
+          f"{d['real_sun_angular_diameter_deg']:.4f} deg ({_sun_when(d)})  -> estimate is "
           f"{d['relative_to_sun']:.3f} x the real sun", file=out)
+    print(f"shadow depth:      {d['shadow_depth_stops']:.2f} stops; the sun gives "
+          f"{100 * d['sun_share_of_lit']:.1f}% of the lit patch's light", file=out)
+    ci = d["real_sun_luminance_ratio_ci"] or (None, None)
+    print(f"K for the real sun: {_k(d['real_sun_luminance_ratio'])}  [{_k(ci[0])}, {_k(ci[1])}] "
+          "(the K that makes this ratio the real sun's size"
+          + (f"; {_k(d['mean_sun_luminance_ratio'])} for the mean sun)" if d["real_sun_day"]
+             else ")"), file=out)
     print(f"model:             {d['model']} ({d['model_reason']})", file=out)
     print(f"luminance ratio K: {d['luminance_ratio']:.6g}"
           + (f"  {_fmt_ci(d['luminance_ratio_ci'], '.6g')}" if d["luminance_ratio_ci"] else ""),
           file=out)
+
+
+def _k(v):
+    """K to 4 significant figures with thousands separators: 184,954 -> '185,000'."""
+    return f"{float(f'{v:.4g}'):,.0f}" if v is not None and math.isfinite(v) else "n/a"
+
+
+def _sun_when(d):
+    """'on 2026-06-21' or 'mean; 0.5242-0.5420 deg over the year'."""
+    if d["real_sun_day"]:
+        return f"on {d['real_sun_day']}"
+    lo, hi = d["real_sun_angular_diameter_ci_deg"]
+    return f"mean; {lo:.4f}-{hi:.4f} deg over the year"
 
 
 def _print_measurement(res, out):
@@ -369,7 +400,8 @@ def cmd_solve(args, out):
     _resolve_scene_args(args)
     model = choose_scene_model(_incidence_rad(args), args.sky_view_lit, args.sky_view_shadow)
     est = solve(args.ratio, args.luminance_ratio, ratio_ci=args.ratio_ci,
-                luminance_ratio_ci=args.luminance_ratio_ci, model=model)
+                luminance_ratio_ci=args.luminance_ratio_ci, model=model,
+                real_sun=real_sun(args.date) if args.date else None)
     if args.json:
         print(strict_json(est.to_dict()), file=out)
         return 0

@@ -16,10 +16,10 @@ import math
 from dataclasses import asdict, dataclass
 
 from .. import radiometry as rad
-from ..constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
+from ..constants import TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, InputValueError
 from .skyview import sky_view_from_geometry
-from .sun import incidence_angle, parse_utc_offset, sun_from_metadata
+from .sun import MEAN_SUN, incidence_angle, parse_utc_offset, sun_from_metadata
 
 __all__ = ["MODELS", "SceneInputs", "SceneModel", "SolidAngleEstimate", "choose_scene_model",
            "resolve_scene_model", "solve"]
@@ -152,6 +152,9 @@ class SolidAngleEstimate:
         Sun/sky luminance ratio K. [unitless]
     luminance_ratio_ci : (float, float) or None
     model : SceneModel
+    real_sun : RealSun or None
+        The real sun on the photo's day (:func:`estimator.scene.sun.real_sun`); None is
+        the mean sun. Every comparison with the real sun uses it.
     """
 
     solid_angle_sr: float
@@ -162,6 +165,32 @@ class SolidAngleEstimate:
     luminance_ratio: float
     luminance_ratio_ci: tuple | None
     model: SceneModel
+    real_sun: object = None
+
+    @property
+    def sun(self):
+        """The real sun compared with (the mean sun unless the day is known)."""
+        return self.real_sun if self.real_sun is not None else MEAN_SUN
+
+    @property
+    def real_sun_luminance_ratio(self):
+        """K that the real sun on the day implies with this ratio: pi (r V_s - V_l) / (Omega cos i)."""
+        return self._k_for(self.ratio, self.sun.solid_angle_sr)
+
+    @property
+    def real_sun_luminance_ratio_ci(self):
+        """Its interval from the ratio's interval and the real sun's (the day's, or the year's)."""
+        m = self.model
+        rci = self.ratio_ci if self.ratio_ci is not None else (self.ratio, self.ratio)
+        if not all(math.isfinite(v) for v in rci):
+            return None
+        return rad.luminance_ratio_interval(rci, self.sun.solid_angle_ci_sr, m.incidence_rad,
+                                            m.sky_view_lit, m.sky_view_shadow)
+
+    def _k_for(self, ratio, omega):
+        m = self.model
+        return rad.luminance_ratio_from(ratio, omega, m.incidence_rad, m.sky_view_lit,
+                                        m.sky_view_shadow)
 
     @property
     def angular_diameter_ci_rad(self):
@@ -171,8 +200,8 @@ class SolidAngleEstimate:
 
     @property
     def relative_to_sun(self):
-        """Estimate over the real sun's solid angle (6.80e-5 sr). [unitless]"""
-        return self.solid_angle_sr / SUN_SOLID_ANGLE_SR
+        """Estimate over the real sun's solid angle on the day (6.79e-5 sr for the mean sun). [unitless]"""
+        return self.solid_angle_sr / self.sun.solid_angle_sr
 
     def to_dict(self):
         ci_deg = self.angular_diameter_ci_rad
@@ -186,8 +215,14 @@ class SolidAngleEstimate:
             "luminance_ratio": self.luminance_ratio,
             "luminance_ratio_ci": list(self.luminance_ratio_ci) if self.luminance_ratio_ci else None,
             "relative_to_sun": self.relative_to_sun,
-            "real_sun_solid_angle_sr": SUN_SOLID_ANGLE_SR,
-            "real_sun_angular_diameter_deg": math.degrees(SUN_ANGULAR_DIAMETER_RAD),
+            **self.sun.to_dict(),
+            "shadow_depth_stops": rad.shadow_depth_stops(self.ratio),
+            "sun_share_of_lit": rad.sun_share_of_lit(self.ratio, self.model.sky_view_lit,
+                                                     self.model.sky_view_shadow),
+            "real_sun_luminance_ratio": self.real_sun_luminance_ratio,
+            "mean_sun_luminance_ratio": self._k_for(self.ratio, MEAN_SUN.solid_angle_sr),
+            "real_sun_luminance_ratio_ci": (list(self.real_sun_luminance_ratio_ci)
+                                            if self.real_sun_luminance_ratio_ci else None),
             "model": self.model.name,
             "model_reason": self.model.reason,
             "sun_incidence_deg": math.degrees(self.model.incidence_rad),
@@ -197,7 +232,7 @@ class SolidAngleEstimate:
 
 
 def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
-          luminance_ratio_ci=None, model=None):
+          luminance_ratio_ci=None, model=None, real_sun=None):
     """Solve the sun's solid angle from a ratio under a scene model.
 
     Parameters
@@ -210,6 +245,8 @@ def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
         Intervals to propagate. [unitless]
     model : SceneModel, optional
         Defaults to the textbook rung.
+    real_sun : RealSun, optional
+        The real sun on the photo's day; default the mean sun.
 
     Returns
     -------
@@ -237,6 +274,7 @@ def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
         luminance_ratio_ci=(tuple(float(v) for v in luminance_ratio_ci)
                             if luminance_ratio_ci is not None else None),
         model=model,
+        real_sun=real_sun,
     )
 
 

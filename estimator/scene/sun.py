@@ -12,6 +12,12 @@ References
 .. [2] W. F. Holmgren, C. W. Hansen and M. A. Mikofski, "pvlib python: a python
    package for modeling solar energy systems," *J. Open Source Softw.*, vol. 3,
    no. 29, p. 884, 2018, doi:10.21105/joss.00884.
+.. [3] *The Astronomical Almanac*, U.S. Naval Observatory and HM Nautical Almanac
+   Office, section C "Low precision formulas for the Sun" (the Earth-Sun distance
+   ``R = 1.00014 - 0.01671 cos g - 0.00014 cos 2g`` au, g the mean anomaly).
+.. [4] A. Prsa et al., "Nominal values for selected solar and planetary quantities:
+   IAU 2015 Resolution B3," *Astron. J.* 152(2), 41, 2016,
+   doi:10.3847/0004-6256/152/2/41 (the nominal solar radius 695,700 km).
 """
 
 from __future__ import annotations
@@ -24,7 +30,21 @@ from dataclasses import dataclass
 from ..errors import EstimatorError, InputValueError
 
 __all__ = ["SunPosition", "sun_position", "incidence_angle", "parse_utc_offset",
-           "sun_from_metadata"]
+           "sun_from_metadata", "RealSun", "earth_sun_distance_au", "real_sun",
+           "real_sun_from_metadata", "MEAN_SUN"]
+
+#: IAU 2015 nominal solar radius [4]_ and the astronomical unit. [km]
+SUN_RADIUS_KM = 695_700.0
+AU_KM = 149_597_870.7
+#: The Earth-Sun distance over a year: perihelion (early January) and aphelion (early
+#: July), 1 -/+ e with e = 0.01671, rounded outwards. [au]
+YEAR_DISTANCE_RANGE_AU = (0.9832, 1.0168)
+#: Largest error of the low-precision distance formula against NREL SPA's (pvlib's
+#: ``nrel_earthsun_distance``), 1950-2100 weekly: 1.05e-4 au; rounded up. [au]
+DISTANCE_FORMULA_ERROR_AU = 1.2e-4
+#: Fastest change of the distance, 0.01671 * 2 pi / 365.25 d: an unknown time zone
+#: (+-14 h) moves it by at most this much. [au per day]
+DISTANCE_RATE_AU_PER_DAY = 2.9e-4
 
 
 @dataclass(frozen=True)
@@ -159,3 +179,139 @@ def sun_from_metadata(metadata, utc_offset=None):
     source = (f"the photo's time {t.isoformat()} and GPS position "
               f"({metadata.gps_latitude_deg:.4f}, {metadata.gps_longitude_deg:.4f}) by NREL SPA")
     return pos, source
+
+
+# ------------------------------------------------------------- the real sun on the day
+def earth_sun_distance_au(time):
+    """Earth-Sun distance by the Astronomical Almanac's low-precision formula [3]_. [au]
+
+    ``R = 1.00014 - 0.01671 cos g - 0.00014 cos 2g``, ``g = 357.528 + 0.9856003 n`` deg,
+    ``n`` days from J2000.0 (2000-01-01 12:00 UT). Within 1.05e-4 au of NREL SPA's
+    distance over 1950-2100 (``tests/test_real_sun.py`` checks it against pvlib), i.e.
+    2e-4 in the sun's solid angle; pure Python, so ``measure`` does not load pvlib.
+
+    Parameters
+    ----------
+    time : datetime.datetime or datetime.date
+        A naive time is taken as UTC.
+    """
+    if isinstance(time, _dt.datetime):
+        if time.tzinfo is not None:
+            time = time.astimezone(_dt.timezone.utc).replace(tzinfo=None)
+    elif isinstance(time, _dt.date):
+        time = _dt.datetime(time.year, time.month, time.day, 12)
+    else:
+        raise InputValueError(f"a capture time must be a date or datetime, got {time!r}")
+    n = (time - _dt.datetime(2000, 1, 1, 12)).total_seconds() / 86400.0
+    g = math.radians((357.528 + 0.9856003 * n) % 360.0)
+    return 1.00014 - 0.01671 * math.cos(g) - 0.00014 * math.cos(2.0 * g)
+
+
+def _cap(distance_au):
+    """(angular radius [rad], solid angle [sr]) of the sun at a distance."""
+    a = math.asin(SUN_RADIUS_KM / (distance_au * AU_KM))
+    # the form of constants.SUN_SOLID_ANGLE_SR, so the mean sun is that constant to the bit
+    return a, 2.0 * math.pi * (1.0 - math.cos(a))
+
+
+@dataclass(frozen=True)
+class RealSun:
+    """The real sun's size as seen on the photo's day, or over the year when no day is known.
+
+    Attributes
+    ----------
+    distance_au : float
+        Earth-Sun distance used (1 au for the mean sun). [au]
+    distance_range_au : (float, float)
+        What the distance may be: the formula's error (and an unknown time zone) on a
+        known day; perihelion to aphelion for the mean sun. [au]
+    source : str
+        Where the distance came from, for people.
+    day : str or None
+        The capture date (ISO), None for the mean sun.
+    """
+
+    distance_au: float
+    distance_range_au: tuple
+    source: str
+    day: str | None = None
+
+    @property
+    def angular_radius_rad(self):
+        return _cap(self.distance_au)[0]
+
+    @property
+    def angular_diameter_rad(self):
+        return 2.0 * self.angular_radius_rad
+
+    @property
+    def solid_angle_sr(self):
+        return _cap(self.distance_au)[1]
+
+    @property
+    def solid_angle_ci_sr(self):
+        """(low, high): the far distance gives the small sun. [sr]"""
+        return (_cap(self.distance_range_au[1])[1], _cap(self.distance_range_au[0])[1])
+
+    @property
+    def angular_diameter_ci_rad(self):
+        return (2.0 * _cap(self.distance_range_au[1])[0], 2.0 * _cap(self.distance_range_au[0])[0])
+
+    def to_dict(self):
+        return {"real_sun_solid_angle_sr": self.solid_angle_sr,
+                "real_sun_solid_angle_ci_sr": list(self.solid_angle_ci_sr),
+                "real_sun_angular_diameter_deg": math.degrees(self.angular_diameter_rad),
+                "real_sun_angular_diameter_ci_deg": [math.degrees(v) for v in
+                                                     self.angular_diameter_ci_rad],
+                "real_sun_distance_au": self.distance_au,
+                "real_sun_day": self.day, "real_sun_source": self.source}
+
+
+#: The mean sun (1 au), with the year's range as its interval.
+MEAN_SUN = RealSun(1.0, YEAR_DISTANCE_RANGE_AU, "the mean sun (1 au; the interval spans the "
+                   "year, perihelion to aphelion): no capture date")
+
+
+def real_sun(time=None, *, time_zone_known=True):
+    """The real sun on a day: its distance from the date, else :data:`MEAN_SUN`.
+
+    Parameters
+    ----------
+    time : datetime.datetime, datetime.date or None
+        The capture time. A naive datetime is UTC when `time_zone_known`, else local
+        time with any offset up to +-14 h (the interval covers it).
+    time_zone_known : bool
+    """
+    if time is None:
+        return MEAN_SUN
+    d = earth_sun_distance_au(time)
+    slack = DISTANCE_FORMULA_ERROR_AU
+    exact_time = isinstance(time, _dt.datetime) and time_zone_known
+    if not exact_time:  # a date alone, or a local time in an unknown zone: +-14 h
+        slack += DISTANCE_RATE_AU_PER_DAY * (14.0 if isinstance(time, _dt.datetime) else 26.0) / 24.0
+    day = time.date().isoformat() if isinstance(time, _dt.datetime) else time.isoformat()
+    return RealSun(d, (d - slack, d + slack),
+                   f"the Earth-Sun distance on {day} ({d:.5f} au, Astronomical Almanac)", day)
+
+
+def real_sun_from_metadata(metadata, utc_offset=None):
+    """The real sun for a photo: from its capture time when it has one, else the mean sun.
+
+    The time zone matters little (the distance changes by at most 3e-4 au a day): a
+    local time without an offset is used with a wider interval.
+    """
+    text = getattr(metadata, "capture_time", None) if metadata is not None else None
+    if not text:
+        return MEAN_SUN
+    try:
+        t = _dt.datetime.fromisoformat(str(text))
+    except ValueError:
+        return MEAN_SUN
+    if t.tzinfo is None and utc_offset is not None:
+        t = t.replace(tzinfo=utc_offset)
+    if t.tzinfo is None and getattr(metadata, "utc_offset", None):
+        try:
+            t = t.replace(tzinfo=parse_utc_offset(metadata.utc_offset))
+        except InputValueError:
+            pass
+    return real_sun(t, time_zone_known=t.tzinfo is not None)
