@@ -26,6 +26,28 @@ RAW_EXTENSIONS = frozenset(
 #: Files sent to OpenImageIO.
 OIIO_EXTENSIONS = frozenset(".exr .hdr .tif .tiff .png .jpg .jpeg .pfm".split())
 
+#: The default and the least budget of SUNANGLE_MAX_MEGAPIXELS [MP]: below 1 MP every
+#: camera's photo would be refused.
+DEFAULT_MAX_MEGAPIXELS, MIN_MAX_MEGAPIXELS = 500.0, 1.0
+
+
+def parse_max_megapixels(text):
+    """SUNANGLE_MAX_MEGAPIXELS's text -> (pixels, None), or (the default's pixels, the problem)
+    when it is not a finite number of at least 1 MP (the problem is then refused when an image
+    is decoded, not at import: ``--version`` and ``--help`` still work)."""
+    if text is None:
+        return int(DEFAULT_MAX_MEGAPIXELS * 1e6), None
+    try:
+        mp = float(text)
+    except ValueError:
+        mp = math.nan
+    if not (math.isfinite(mp) and mp >= MIN_MAX_MEGAPIXELS):
+        return int(DEFAULT_MAX_MEGAPIXELS * 1e6), (
+            f"SUNANGLE_MAX_MEGAPIXELS must be a number of megapixels >= {MIN_MAX_MEGAPIXELS:g}, "
+            f"got {text!r}; unset it (default {DEFAULT_MAX_MEGAPIXELS:g}) or give e.g. 1000")
+    return int(mp * 1e6), None
+
+
 #: Largest image decoded, checked from the file's header before any pixel is read; a
 #: header can declare far more pixels than the file holds (a decompression bomb).
-MAX_PIXELS = int(float(os.environ.get("SUNANGLE_MAX_MEGAPIXELS", "500")) * 1e6)
+MAX_PIXELS, MAX_PIXELS_PROBLEM = parse_max_megapixels(os.environ.get("SUNANGLE_MAX_MEGAPIXELS"))

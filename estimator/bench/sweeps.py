@@ -460,6 +460,10 @@ def run_bench(folder, *, quick=False, force=False, out=None, tiny=False):
     """
     out = out or sys.stdout
     paths = bench_outputs(folder)
+    missing = synth.spectral_missing()  # the band and preset scenes are spectral
+    if missing:
+        raise EstimatorError(f"the bench renders clear-sky daylight scenes, which need {missing} "
+                             f"(not installed): {synth.SPECTRAL_INSTALL}")
     check_output(paths, force, new_folder=True)  # before minutes of work
     with interruptible():
         summary, silent, text = _run(paths, quick, force, tiny, out)

@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import __version__
 from ..colour.bands import BANDS
-from ..constants import FIGURE_FORMATS, TEXTBOOK_LUMINANCE_RATIO
+from ..constants import FIGURE_FORMATS, MAX_PIXELS_PROBLEM, TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, Interrupted
 from ..io.atomic import check_output, interruptible, quiet_native_stderr, silence_stdout, strict_json
 from ..io.decode import RAW_EXTENSIONS, RAW_MODES
@@ -560,6 +560,8 @@ def main(argv=None, out=None):
             build_parser().print_help(out)
             return EXIT_BAD_INPUT
         command = f"sunangle {args.command}"
+        if MAX_PIXELS_PROBLEM and args.command in DECODING_COMMANDS:
+            raise UsageError(MAX_PIXELS_PROBLEM)
         if out is None:
             raise UsageError("standard output is closed; redirect it to a file or /dev/null")
         # numpy and library warnings are not the tool's messages: errors say what matters
@@ -593,6 +595,9 @@ def main(argv=None, out=None):
              "it with the command; SUNANGLE_DEBUG=1 shows the traceback)")
         return EXIT_INTERNAL
 
+
+#: Commands that decode images, so need a valid SUNANGLE_MAX_MEGAPIXELS (refused before any work).
+DECODING_COMMANDS = ("measure", "batch", "demo", "pitfall", "bench", "pick")
 
 #: Commands whose process ends without the interpreter's teardown (see :func:`run`).
 QUICK_EXIT_COMMANDS = ("measure",)

@@ -6,10 +6,12 @@ import argparse
 import datetime as dt
 import math
 import os
+import re
 import shlex
 import sys
 from dataclasses import replace
 
+from ..errors import EstimatorError
 from ..io.atomic import check_output
 from ..radiometry import cap_half_angle, sun_solid_angle
 from ..scene.sun import parse_utc_offset, sun_position
@@ -150,6 +152,7 @@ def synth_specs(args):
     if args.texture in ("noise", "tiles") and args.texture_contrast is None and not spec.texture_contrast:
         spec = synth.with_overrides(spec, texture_contrast=0.2)
     _refuse_ignored(args, spec)
+    spec = _spectrum_available(args, spec)
     width = synth.penumbra_width_px(spec.occluder_height_px, zen, radius)
     if not (math.isfinite(width) and 0 < width < spec.width):
         raise UsageError(f"the penumbra would be {width:.4g} px wide in a {spec.width} px wide "
@@ -181,6 +184,28 @@ def _refuse_ignored(args, spec):
                          "give one of them")
 
 
+def _spectrum_available(args, spec):
+    """A daylight scene without colour-science/pvlib: the default falls back to the grey world
+    (so that the README's ``synth -o a.dng`` runs on the base install), with a note; a daylight
+    scene asked for (``--spectrum daylight``, a preset, --camera-model/--surface/--turbidity)
+    is refused with the install line before any rendering."""
+    if spec.spectrum != "daylight":
+        return spec
+    missing = synth.spectral_missing()
+    if missing is None:
+        return spec
+    asked = [o for o, v in (("--spectrum daylight", args.spectrum), (f"--preset {args.preset}", args.preset),
+                            ("--camera-model", args.camera_model), ("--surface", args.surface),
+                            ("--turbidity", args.turbidity)) if v is not None]
+    if asked:
+        raise UsageError(f"{asked[0]} asks for clear-sky daylight spectra, which need {missing} "
+                         f"(not installed): {synth.SPECTRAL_INSTALL}, or give --spectrum grey")
+    args.spectrum_note = (f"{missing} is not installed: rendered with --spectrum grey (one colour "
+                          f"for sun and sky, every channel the same ratio); {synth.SPECTRAL_INSTALL} "
+                          "for the default clear-sky daylight spectra")
+    return replace(spec, spectrum="grey")
+
+
 def _lens(text):
     parts = [p.strip() for p in text.split("|")]
     try:
@@ -201,6 +226,30 @@ def _gps(text):
     return vals
 
 
+def _capture_time(text):
+    """The local capture time, ISO 8601 (or EXIF's YYYY:MM:DD HH:MM:SS), checked before rendering."""
+    t = text.strip()
+    if re.match(r"^\d{4}:\d{2}:\d{2}", t):
+        t = t.replace(":", "-", 2)
+    try:
+        return dt.datetime.fromisoformat(t)
+    except ValueError:
+        raise UsageError(f"--capture-time must be a local time like 2026-06-21T12:00:00, got "
+                         f"{text!r}") from None
+
+
+def _exif_offset(text):
+    """OffsetTimeOriginal must be +HH:MM within +-14 h (what EXIF and the reader take)."""
+    t = text.strip()
+    if t.upper() not in ("Z", "UTC", "GMT") and not re.fullmatch(r"[+-]\d{1,2}:?\d{2}", t):
+        raise UsageError(f"--exif-utc-offset must look like +02:00 or -07:00, got {text!r}")
+    try:
+        return parse_utc_offset(t)
+    except EstimatorError:
+        raise UsageError(f"--exif-utc-offset must be within -14:00 and +14:00 with minutes "
+                         f"under 60, got {text!r}") from None
+
+
 def _exif_args(args):
     """EXIF fields to write from the synth options, or None."""
     exif = {}
@@ -209,8 +258,10 @@ def _exif_args(args):
         if len(args.gps) == 3:
             exif["gps_altitude_m"] = args.gps[2]
     if args.capture_time:
+        _capture_time(args.capture_time)
         exif["capture_time"] = args.capture_time
     if args.exif_utc_offset:
+        _exif_offset(args.exif_utc_offset)
         exif["utc_offset"] = args.exif_utc_offset
     if (exif or args.lens or args.write_flat) and not args.output.lower().endswith(".dng"):
         raise UsageError("--lens, --write-flat, --gps, --capture-time and --exif-utc-offset "
@@ -228,8 +279,7 @@ def cmd_synth(args, out):
     if exif and args.sun_zenith is None and {"gps_latitude_deg", "capture_time",
                                               "utc_offset"} <= set(exif):
         # the scene's sun where the EXIF puts it, so that the photo is consistent
-        when = dt.datetime.fromisoformat(exif["capture_time"]).replace(
-            tzinfo=parse_utc_offset(exif["utc_offset"]))
+        when = _capture_time(exif["capture_time"]).replace(tzinfo=_exif_offset(exif["utc_offset"]))
         pos = sun_position(when, exif["gps_latitude_deg"], exif["gps_longitude_deg"],
                            exif.get("gps_altitude_m", 0.0))
         args.sun_zenith = math.degrees(pos.zenith_rad)
@@ -242,6 +292,8 @@ def cmd_synth(args, out):
     img, side = synth.write_scene(scene, args.output, force=args.force, command=command,
                                   exif=exif, flat=flat)
     t = scene.truth()
+    if getattr(args, "spectrum_note", None):
+        print(f"sunangle synth: note: {args.spectrum_note}", file=sys.stderr)
     print(f"wrote {img} and {side}: ratio {t['ratio']:.6g}, solid angle "
           f"{t['solid_angle_sr']:.4g} sr, K {t['luminance_ratio']:.6g}, sun zenith "
           f"{t['sun_zenith_deg']:.4g} deg, penumbra {t['penumbra_width_px']:.2f} px, "

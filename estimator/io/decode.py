@@ -17,7 +17,7 @@ import numpy as np
 
 from ..colour.bands import Band, rgb_weights
 from ..colour.spectral import interpolate_color_matrix, light_source_cct_k
-from ..constants import MAX_PIXELS, OIIO_EXTENSIONS, RAW_EXTENSIONS
+from ..constants import MAX_PIXELS, MAX_PIXELS_PROBLEM, OIIO_EXTENSIONS, RAW_EXTENSIONS
 from ..errors import DecodeError, NonLinearInputError, UnsupportedFormatError
 from ..stats.robust import MAD_TO_SD, median
 from .image import LinearImage, Linearity, Metadata
@@ -109,6 +109,8 @@ def _rawpy_error(path, exc):
 
 
 def _check_pixel_budget(path, width, height, channels=1):
+    if MAX_PIXELS_PROBLEM:  # a bad SUNANGLE_MAX_MEGAPIXELS is refused, not replaced
+        raise DecodeError(MAX_PIXELS_PROBLEM)
     if width * height * channels > MAX_PIXELS:
         raise DecodeError(f"{path}: the header declares {width}x{height} pixels "
                           f"({width * height / 1e6:.0f} MP), over the {MAX_PIXELS / 1e6:.0f} MP "

@@ -193,7 +193,7 @@ def load_regions_file(path):
     """
     path = os.fspath(path)
     try:
-        with open(path, "rb") as f:
+        with open(os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)), "rb") as f:  # a FIFO: no wait
             if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
                 raise RegionError(f"{path}: not a regular file; give a JSON regions file")
             data = f.read(MAX_FILE_BYTES + 1)

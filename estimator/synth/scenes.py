@@ -28,6 +28,7 @@ from ..measure.regions import parse_region_list, rasterize
 from ..penumbra.profile import disk_visible_fraction_ld
 from .files import (OUTPUT_EXTENSIONS, display_encode, dng_bytes, grey_world_matrix,  # noqa: F401
                     sidecar_path, srgb_encode, write_oiio, write_scene)
+from .sources import SPECTRAL_INSTALL, spectral_missing, validate_sources  # noqa: F401
 
 __all__ = ["SceneSpec", "CameraSpec", "SyntheticScene", "CFA_PATTERNS", "NOISE_PRESETS",
            "PRESETS", "disk_visible_fraction", "penumbra_width_px", "render_scene",
@@ -470,6 +471,7 @@ def _validate(spec, cam):
         raise InputValueError(f"unknown spectrum {spec.spectrum!r}; use one of {', '.join(SPECTRA)}")
     if spec.spectrum == "daylight" and not 0 < spec.turbidity <= 2:
         raise InputValueError(f"turbidity must be in (0, 2], got {spec.turbidity}")
+    validate_sources(spec)
 
 
 #: Sun and sky light of a synthetic scene: one colour, or clear-sky spectra.

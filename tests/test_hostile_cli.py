@@ -1,0 +1,190 @@
+"""Hostile input at the command line (issue 26): the base install without the spectral extra,
+FIFOs, a bad SUNANGLE_MAX_MEGAPIXELS, unknown names for synth, bounds named in the user's
+inputs, a report that cannot be written. Each case: exit 2, one line, nothing written."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from estimator import constants
+from estimator.cli.command import main
+from estimator.synth import scenes as synth
+
+
+def _child(code, *, cwd, env=None, timeout=60):
+    """Python `code` in a child process: (exit code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=cwd, capture_output=True,
+                       text=True, timeout=timeout, env={**os.environ, **(env or {})})
+    return p.returncode, p.stdout, p.stderr
+
+
+def without(modules, argv, cwd):
+    """`sunangle ARGV` in a child where importing `modules` fails (the base install)."""
+    return _child(f"""
+        import sys
+        for m in {list(modules)!r}:
+            sys.modules[m] = None  # import m raises ImportError, as when not installed
+        from estimator.cli.command import main
+        sys.exit(main({list(map(str, argv))!r}))
+        """, cwd=cwd)
+
+
+def sunangle(*argv, cwd, env=None, timeout=60):
+    p = subprocess.run([sys.executable, "-m", "estimator", *map(str, argv)], cwd=cwd,
+                       capture_output=True, text=True, timeout=timeout,
+                       env={**os.environ, **(env or {})})
+    return p.returncode, p.stdout, p.stderr
+
+
+def listing(folder):
+    return sorted(p.relative_to(folder).as_posix() for p in Path(folder).rglob("*"))
+
+
+def refused(code, out, err, needle=None):
+    assert "Traceback" not in err, err
+    assert code == 2, (code, err)
+    assert len(err.strip().splitlines()) == 1, err
+    assert out == ""
+    if needle is not None:
+        assert needle in err, err
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory):
+    """A small grey DNG and its sidecar in a folder."""
+    folder = tmp_path_factory.mktemp("good")
+    scene = synth.render_scene(synth.SceneSpec(width=96, height=64), synth.CameraSpec())
+    synth.write_scene(scene, str(folder / "ok.dng"))
+    return folder
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# ------------------------------------------- 5: the base install (no colour-science/pvlib)
+INSTALL = 'pip install "sunangle[spectral]"'
+
+
+def test_synth_default_falls_back_to_grey_with_a_note(tmp_path):
+    code, out, err = without(["colour"], ["synth", "-o", "a.dng", "--size", "64x64"], tmp_path)
+    assert code == 0, err
+    assert out.startswith("wrote a.dng and a.json")
+    assert len(err.strip().splitlines()) == 1 and "note:" in err and INSTALL in err, err
+    assert "--spectrum grey" in err
+    side = json.loads((tmp_path / "a.json").read_text())
+    assert side["scene"]["spectrum"] == "grey"  # the sidecar says what was rendered
+    assert "channel_ratio_R" not in side["truth"]
+
+
+@pytest.mark.parametrize("extra", [["--spectrum", "daylight"], ["--surface", "red"],
+                                   ["--preset", "realsun"]])
+def test_synth_daylight_asked_for_is_refused_with_the_install_line(tmp_path, extra):
+    argv = ["synth", "-o", "a.dng", "--size", "64x64", *extra]
+    refused(*without(["colour"], argv, tmp_path), INSTALL)
+    assert listing(tmp_path) == []
+
+
+def test_spectral_missing_names_the_distribution(monkeypatch):
+    assert synth.spectral_missing() is None
+    monkeypatch.setitem(sys.modules, "pvlib", None)
+    assert synth.spectral_missing() == "pvlib"
+    monkeypatch.setitem(sys.modules, "colour", None)
+    assert synth.spectral_missing() == "colour-science"
+
+
+def test_bench_without_the_spectral_extra_is_refused_before_any_work(tmp_path):
+    refused(*without(["colour"], ["bench", "--quick", "-o", "out"], tmp_path), INSTALL)
+    assert listing(tmp_path) == []
+
+
+def test_synth_default_is_daylight_when_installed(tmp_path, capsys):
+    code, _, err = run(["synth", "-o", tmp_path / "a.dng", "--size", "64x64"], capsys)
+    assert code == 0 and err == ""
+    assert json.loads((tmp_path / "a.json").read_text())["scene"]["spectrum"] == "daylight"
+
+
+# ---------------------------------------------------------- 7: a FIFO as the regions file
+@pytest.mark.parametrize("how", ["measure", "batch"])
+def test_fifo_as_regions_file_is_refused_not_waited_on(tmp_path, good, how):
+    os.mkfifo(tmp_path / "fifo")
+    if how == "measure":
+        argv = ["measure", good / "ok.dng", "--regions", "fifo"]
+    else:
+        argv = ["batch", good / "ok.dng", "-o", "r.csv", "--regions-from", "fifo"]
+    refused(*sunangle(*argv, cwd=tmp_path, timeout=30), "not a regular file")
+    assert listing(tmp_path) == ["fifo"]
+
+
+# ------------------------------------------------------------ 8: SUNANGLE_MAX_MEGAPIXELS
+@pytest.mark.parametrize("text", ["abc", "", "nan", "inf", "-inf", "-5", "0", "0.4", "1e400"])
+def test_bad_max_megapixels_is_a_problem_not_a_limit(text):
+    pixels, problem = constants.parse_max_megapixels(text)
+    assert pixels == 500_000_000  # nothing is decoded with it: the problem is refused
+    assert "SUNANGLE_MAX_MEGAPIXELS" in problem and repr(text) in problem
+
+
+@pytest.mark.parametrize("text, pixels", [(None, 500_000_000), ("1", 1_000_000),
+                                          ("2.5", 2_500_000), (" 800 ", 800_000_000)])
+def test_good_max_megapixels(text, pixels):
+    assert constants.parse_max_megapixels(text) == (pixels, None)
+
+
+@pytest.mark.parametrize("text", ["abc", "0.4"])
+def test_bad_max_megapixels_at_the_command_line(tmp_path, good, text):
+    env = {"SUNANGLE_MAX_MEGAPIXELS": text}
+    code, out, err = sunangle("--version", cwd=tmp_path, env=env)
+    assert code == 0 and out.startswith("sunangle ") and err == ""
+    refused(*sunangle("measure", good / "ok.dng", "--regions", good / "ok.json", cwd=tmp_path,
+                      env=env), "SUNANGLE_MAX_MEGAPIXELS")
+    code, out, err = sunangle("solve", "--ratio", "5", cwd=tmp_path, env=env)  # reads no image
+    assert code == 0, err
+
+
+def test_decode_refuses_a_bad_budget(good, monkeypatch):
+    from estimator.errors import DecodeError
+    from estimator.io import decode
+    monkeypatch.setattr(decode, "MAX_PIXELS_PROBLEM", "SUNANGLE_MAX_MEGAPIXELS must be ...")
+    with pytest.raises(DecodeError, match="SUNANGLE_MAX_MEGAPIXELS"):
+        decode.load_linear(str(good / "ok.dng"))
+
+
+# ------------------------------------------------ 14: synth's names checked before rendering
+@pytest.fixture
+def no_rendering(monkeypatch):
+    """Rendering fails the test: every refusal here must come before it."""
+    def fail(*a, **k):
+        raise AssertionError("rendered before the input was checked")
+    monkeypatch.setattr(synth, "_spectral_mosaic", fail)
+    monkeypatch.setattr(synth, "_albedo", fail)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--capture-time", "notatime"], "--capture-time"),
+    (["--capture-time", "2026-13-40T12:00:00"], "--capture-time"),
+    (["--exif-utc-offset", "+30:00"], "--exif-utc-offset"),
+    (["--exif-utc-offset", "+02"], "--exif-utc-offset"),
+    (["--camera-model", "Nikon D9"], "unknown camera model 'Nikon D9'"),
+    (["--surface", "plaid"], "unknown surface 'plaid'"),
+    (["--spectrum", "grey", "--lens", "Nobody|Cam 1|Lens 9|18|5.6"], "no lensfun profile"),
+    (["--spectrum", "grey", "--lens", "Canon|Canon EOS 600D|Canon EF-S 18-55mm f/3.5-5.6 IS|300|5.6"],
+     "300 mm"),
+])
+def test_synth_unknown_names_are_refused_before_rendering(tmp_path, capsys, no_rendering, extra,
+                                                          needle):
+    refused(*run(["synth", "-o", tmp_path / "a.dng", "--size", "64x64", *extra], capsys), needle)
+    assert listing(tmp_path) == []
+
+
+def test_synth_exif_time_and_offset_accepted(tmp_path, capsys):
+    code, out, err = run(["synth", "-o", tmp_path / "a.dng", "--size", "64x64", "--spectrum",
+                          "grey", "--capture-time", "2026:06:21 12:00:00", "--exif-utc-offset",
+                          "-0700"], capsys)
+    assert code == 0, err
