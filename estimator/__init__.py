@@ -1,7 +1,7 @@
 """Estimate the solid angle of the sun from a linear photo of a shadow."""
 import importlib
 
-__version__ = "0.1.0"
+__version__ = "0.2.0.dev0"  # the distribution's version (pyproject reads it from here)
 
 
 def __getattr__(name):

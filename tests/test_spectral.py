@@ -197,8 +197,8 @@ def test_sensitivities_are_zero_outside_the_measured_band(colour):
 def test_without_the_extra_the_model_side_names_the_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "colour", None)   # import colour now fails
     monkeypatch.setitem(sys.modules, "pvlib", None)
-    with pytest.raises(ImportError, match=r'pip install "estimator\[spectral\]"'):
+    with pytest.raises(ImportError, match=r'pip install "sunangle\[spectral\]"'):
         sp.camera_names()
-    with pytest.raises(ImportError, match=r'pip install "estimator\[spectral\]"'):
+    with pytest.raises(ImportError, match=r'pip install "sunangle\[spectral\]"'):
         sp.daylight_spectra(30.0)
     assert sp.luminance_weights(np.eye(3)) == pytest.approx([0, 1, 0])   # numpy side works
