@@ -222,10 +222,9 @@ def test_help_lists_every_registered_method(capsys, monkeypatch):
 
 # a measure process must not pay for what it does not use (issue 13: imports were 4.5x)
 # (multiprocessing is not listed: rawpy loads it)
-_NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch.run", "estimator.bench.sweeps",
-                    "estimator.synth.scenes", "estimator.report", "estimator.penumbra.geometry",
-                    "estimator.penumbra.profile", "estimator.lens.vignetting", "estimator.io.exif", "pvlib",
-                    "colour")
+_NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estimator.bench",
+                    "estimator.synth", "estimator.report", "estimator.penumbra", "estimator.lens",
+                    "estimator.io.exif", "estimator.picker", "pvlib", "colour")
 
 
 @pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma", "tifffile")),
