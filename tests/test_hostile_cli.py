@@ -64,7 +64,10 @@ def good(tmp_path_factory):
 
 
 def run(argv, capsys):
-    code = main([str(a) for a in argv])
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse's usage errors
+        code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -188,3 +191,41 @@ def test_synth_exif_time_and_offset_accepted(tmp_path, capsys):
                           "grey", "--capture-time", "2026:06:21 12:00:00", "--exif-utc-offset",
                           "-0700"], capsys)
     assert code == 0, err
+
+
+# ------------------------------------------- 13: --ground-points bounded as --ground-scale
+@pytest.mark.parametrize("extra, needle", [
+    (["--ground-points", "0,0,1,0,1000"], "--ground-points give 1000 m/px"),
+    (["--ground-points", "0,0,1e-300,0,1"], "more than the 10 m/px"),
+    (["--ground-points", "0,0,10,0,1e-300"], "px above the ground"),
+    (["--ground-scale", "1e-300"], "px above the ground"),
+])
+def test_ground_points_are_bounded_like_the_ground_scale(good, capsys, extra, needle):
+    argv = ["measure", good / "ok.dng", "--regions", good / "ok.json", "--occluder-height", "1",
+            *extra]
+    refused(*run(argv, capsys), needle)
+
+
+def test_occluder_below_a_pixel_is_refused(good, capsys):
+    argv = ["measure", good / "ok.dng", "--regions", good / "ok.json", "--occluder-height",
+            "1e-300", "--ground-scale", "10"]
+    refused(*run(argv, capsys), "--occluder-height 1e-300 m")
+
+
+# --------------------------------- 21: a sun larger than the sky, named in the user's inputs
+@pytest.mark.parametrize("argv, needle", [
+    (["solve", "--ratio", "1e7"], "ratio 1e+07 and K 300000 mean a sun of 104.7 sr"),
+    (["solve", "--ratio", "5", "--sun-zenith", "89.999999"], "89.999999 deg from the zenith"),
+    (["solve", "--ratio", "5", "--ratio-ci", "4", "1e7"], "interval to 1e+07"),
+    (["solve", "--ratio", "300", "-K", "1000", "--luminance-ratio-ci", "100", "1e6"],
+     "interval from 100"),
+])
+def test_a_sun_larger_than_the_sky_names_the_inputs(capsys, argv, needle):
+    code, out, err = run(argv, capsys)
+    refused(code, out, err, needle)
+    assert "12.5664" not in err and "more than the whole sky" in err
+
+
+def test_measure_at_a_grazing_sun_names_the_angle(good, capsys):
+    argv = ["measure", good / "ok.dng", "--regions", good / "ok.json", "--sun-zenith", "89.999999"]
+    refused(*run(argv, capsys), "check the sun's angle")

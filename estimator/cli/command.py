@@ -106,7 +106,8 @@ def _penumbra_options(m):
                    "--ground-scale (or --ground-points), the sun's size from the penumbra's "
                    "geometry, and K [m]")
     g = m.add_mutually_exclusive_group()
-    g.add_argument("--ground-scale", type=number("the ground scale", 0, 10, "m/px", lo_open=True),
+    g.add_argument("--ground-scale", type=number("the ground scale", 0, GROUND_SCALE_MAX, "m/px",
+                                                 lo_open=True),
                    metavar="M_PER_PX", help="ground distance per pixel of a photo looking "
                    "straight down at the surface [m/px]")
     g.add_argument("--ground-points", type=_ground_points, metavar="X0,Y0,X1,Y1,M",
@@ -121,6 +122,13 @@ def _penumbra_options(m):
                    "[deg]")
 
 
+#: The largest ground scale [m/px] (10 m a pixel: a satellite's view, not a shadow's).
+GROUND_SCALE_MAX = 10.0
+#: The occluder's height in pixels of the ground the geometry takes: below 1 px the edge is
+#: on the ground, above 1e9 px the penumbra's sums lose their precision. [px]
+OCCLUDER_PX_RANGE = (1.0, 1e9)
+
+
 def _ground_points(text):
     try:
         x0, y0, x1, y1, dist = (float(v) for v in text.split(","))
@@ -130,6 +138,10 @@ def _ground_points(text):
     if not (px > 0 and dist > 0 and math.isfinite(px) and math.isfinite(dist)):
         raise argparse.ArgumentTypeError("--ground-points need two different points and a "
                                          f"distance > 0 m, got {text!r}")
+    if not dist / px <= GROUND_SCALE_MAX:  # the bound --ground-scale has
+        raise argparse.ArgumentTypeError(
+            f"--ground-points give {dist / px:.4g} m/px ({dist:g} m over {px:.4g} px), more than "
+            f"the {GROUND_SCALE_MAX:g} m/px --ground-scale takes: check the points and the distance")
     return dist / px
 
 
@@ -435,6 +447,12 @@ def _penumbra_args(args):
     if (args.edge_azimuth is None) != (args.sun_azimuth is None) and args.edge_azimuth is not None:
         raise UsageError("--edge-azimuth projects the sun into the plane across the edge: give "
                          "--sun-azimuth too")
+    height_px = args.occluder_height / scale
+    if not OCCLUDER_PX_RANGE[0] <= height_px <= OCCLUDER_PX_RANGE[1]:
+        raise UsageError(f"--occluder-height {args.occluder_height:g} m at {scale:.4g} m/px puts the "
+                         f"edge {height_px:.3g} px above the ground; the geometry needs "
+                         f"{OCCLUDER_PX_RANGE[0]:g} to {OCCLUDER_PX_RANGE[1]:g} px: check the height "
+                         "and the ground scale")
     relative = (None if args.edge_azimuth is None
                 else math.radians(args.sun_azimuth - args.edge_azimuth))
     return dict(occluder_height_m=args.occluder_height, ground_scale_m_per_px=scale,

@@ -264,6 +264,9 @@ def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
         rci = ratio_ci if ratio_ci is not None else (ratio, ratio)
         kci = luminance_ratio_ci if luminance_ratio_ci is not None else (luminance_ratio,) * 2
         ci = rad.solid_angle_interval(rci, kci, *args)
+    if not max(omega, ci[1] if ci else 0.0) <= 2.0 * math.pi:
+        raise InputValueError(_too_big(ratio, ratio_ci, luminance_ratio, luminance_ratio_ci, model,
+                                       max(omega, ci[1] if ci else 0.0)))
     return SolidAngleEstimate(
         solid_angle_sr=float(omega),
         solid_angle_ci_sr=ci,
@@ -276,6 +279,18 @@ def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
         model=model,
         real_sun=real_sun,
     )
+
+
+def _too_big(ratio, ratio_ci, k, k_ci, model, omega):
+    """A sun larger than the sky, named in the inputs at fault (not in the cap's bound)."""
+    r = f"ratio {ratio:.6g}" + (f" (interval to {ratio_ci[1]:.6g})" if ratio_ci else "")
+    k = f"K {k:.6g}" + (f" (interval from {k_ci[0]:.6g})" if k_ci else "")
+    inc = model.incidence_rad or 0.0
+    at = f" with the sun {math.degrees(inc):.10g} deg from the zenith" if inc else ""
+    fault = (f"the sun's angle (cos {math.cos(inc):.2g}: the sun grazes the surface)"
+             if math.cos(inc) < 0.1 else "the ratio (the regions) and K")
+    return (f"{r} and {k}{at} mean a sun of {omega:.4g} sr, more than the whole sky (2*pi sr): "
+            f"check {fault}")
 
 
 def _incidence(image, scene):
