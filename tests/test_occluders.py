@@ -21,11 +21,25 @@ def _corner_factor(a, b, c):
 
 
 def test_weights_are_the_projected_hemisphere():
-    zz, _, dx, dy, dz, w = direction_grid()
-    assert w.sum() == pytest.approx(1.0)
+    _, a, dx, dy, dz, w = direction_grid()
+    assert w.sum() * a.size == pytest.approx(1.0)
     np.testing.assert_allclose(dx**2 + dy**2 + dz**2, 1.0)
     # the cos-weighted mean of cos Z over the hemisphere is 2/3
-    assert float((w * dz).sum()) == pytest.approx(2 / 3, rel=1e-4)
+    assert float((w * dz).sum()) * a.size == pytest.approx(2 / 3, rel=1e-4)
+
+
+@pytest.mark.parametrize("sky", [1, 12, 15])
+def test_blocked_cells_only_equals_the_whole_grid_sum(sky):
+    """F from the blocked cells and a coarse total equals the full fine-grid ratio."""
+    from estimator.scene.occluders import blocked_mask
+    from estimator.scene.sky import relative_luminance
+    zs, az = math.radians(35), 1.0
+    spec = {"wall": {"height": 1.0, "distance": 0.7}}
+    z, a, dx, dy, dz, w = direction_grid()
+    seen = ~blocked_mask(spec, "shadow", (dx, dy, dz), zs, az)
+    lum = w * relative_luminance(sky, z, a, zs, az)
+    want = float(lum[seen].sum() / lum.sum())
+    assert sky_fraction(spec, "shadow", sky, zs, az).fraction == pytest.approx(want, abs=1e-4)
 
 
 @pytest.mark.parametrize("w, l, h", [(0.3, 0.3, 1.0), (1.0, 1.0, 1.0), (0.4, 1.2, 0.8)])

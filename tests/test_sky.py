@@ -46,7 +46,7 @@ def test_overcast_type_1_is_three_times_brighter_at_zenith_than_at_the_horizon()
 
 
 def test_type_5_is_the_uniform_sky():
-    z, a = direction_grid(16, 32)[:2]
+    z, a = (np.broadcast_to(v, (16, 32)) for v in direction_grid(16, 32)[:2])
     np.testing.assert_allclose(relative_luminance(5, z, a, 0.6, 1.0), 1.0, rtol=1e-12)
     np.testing.assert_array_equal(relative_luminance("uniform", z, a, 0.6, 1.0), 1.0)
 

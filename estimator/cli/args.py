@@ -11,10 +11,11 @@ import math
 import re
 
 from ..errors import EstimatorError
+from ..scene.sky import parse_sky
 
 __all__ = ["EXIT_INTERNAL", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "K_RANGE", "Parser",
            "UsageError", "one_line", "number", "integer", "size_type", "choice", "DEG", "K_TYPE",
-           "VIEW"]
+           "VIEW", "sky_type"]
 
 EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 1, 2, 130
 #: The accepted sun/sky luminance ratios K (a clear sky gives about 3e5, docs/physics.md).
@@ -89,6 +90,15 @@ def choice(values, case=str.lower):  # case-insensitive: `case` gives the canoni
 
 DEG, K_TYPE = dict(unit="deg"), number("the sun/sky luminance ratio K", *K_RANGE)
 VIEW = number("a sky view factor", 0, 1, lo_open=True)
+
+
+def sky_type(text):
+    """``--sky``: uniform, clear or cie:N (:func:`estimator.scene.sky.parse_sky`), lower-cased."""
+    try:
+        parse_sky(text)
+    except EstimatorError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip().lower()
 
 
 # ------------------------------------------------------------------ parser

@@ -47,6 +47,7 @@ from .args import (
     choice,
     number,
     one_line,
+    sky_type,
 )
 
 #: The sub-commands and their one-line help. A command's own module (synth, batch,
@@ -169,8 +170,13 @@ def _measure_options(m):
     m.add_argument("--model", default="auto", **choice(MODELS),
                    help="scene model rung (default auto: use what the scene supplies)")
     m.add_argument("--sun-azimuth", type=number("the sun azimuth", -360, 360, **DEG),
-                   metavar="DEG", help="sun azimuth east of north, for a tilted surface "
-                   "(needs --surface-tilt and --sun-zenith/--sun-elevation) [deg]")
+                   metavar="DEG", help="sun azimuth east of north, for a tilted surface, "
+                   "--edge-azimuth or a regions file's geometry (with --sun-zenith/"
+                   "--sun-elevation) [deg]")
+    m.add_argument("--sky", default="uniform", type=sky_type, metavar="SKY",
+                   help="sky luminance for the regions file's geometry: uniform (default), "
+                   "clear (CIE type 12, types 11-13 in the interval) or cie:N (ISO 15469, "
+                   "N = 1-15): the occluder hides the sky around the sun")
     m.add_argument("--surface-tilt", type=number("the surface tilt", 0, 90, **DEG),
                    default=0.0, metavar="DEG",
                    help="tilt of the measured surface from horizontal (default 0) [deg]")
@@ -287,9 +293,10 @@ def _check_measure_args(args):
         raise UsageError("--surface-azimuth needs --surface-tilt (a horizontal surface faces "
                          "no direction); add the tilt or drop the azimuth")
     if (args.sun_azimuth is not None and not args.surface_tilt
-            and getattr(args, "edge_azimuth", None) is None):
-        raise UsageError("--sun-azimuth matters only for a tilted surface or with "
-                         "--edge-azimuth; add one or drop --sun-azimuth")
+            and getattr(args, "edge_azimuth", None) is None and not getattr(args, "regions", None)
+            and args.command != "batch"):
+        raise UsageError("--sun-azimuth matters only for a tilted surface, with --edge-azimuth "
+                         "or a regions file's geometry; add one or drop --sun-azimuth")
     if args.sun_azimuth is not None and not sun_angle:
         raise UsageError("--sun-azimuth needs --sun-zenith or --sun-elevation too (without them "
                          "the sun's position comes from the photo's time and GPS)")
@@ -430,7 +437,8 @@ def scene_inputs(args):
         surface_tilt_rad=math.radians(args.surface_tilt),
         surface_azimuth_rad=math.radians(args.surface_azimuth or 0.0),
         sky_view_lit=args.sky_view_lit, sky_view_shadow=args.sky_view_shadow,
-        utc_offset=parse_utc_offset(args.utc_offset) if args.utc_offset else None)
+        utc_offset=parse_utc_offset(args.utc_offset) if args.utc_offset else None,
+        sky=getattr(args, "sky", "uniform"))
 
 
 def _penumbra_args(args):

@@ -21,6 +21,7 @@ from . import estimators
 from ._parallel import both
 from .flags import colour_flags, illumination_flags, measurement_flags, method_disagreement
 from .illumination import fit_illumination
+from .surface import same_surface, surface_flags
 from .tiles import check_disjoint, coarsen, region_tile_stats, texture
 
 __all__ = ["ChannelRatio", "RatioMeasurement", "measure_ratio", "region_stats",
@@ -96,6 +97,7 @@ class RatioMeasurement:
     band: object = None          # estimator.colour.bands.Band
     log_ratio_se_statistical: float = float("nan")
     ratio_ci_statistical: tuple | None = None  # without the band's systematic
+    surface: object = None       # estimator.measure.surface.SurfaceCheck
 
     @property
     def flag_names(self):
@@ -274,6 +276,8 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     flags = measurement_flags(image, ls, ss, result, ci, snr, tex_l, tex_s, no_sun, est,
                               excluded_clipped)
     flags += colour_flags(image, bnd, ratio, channels, no_sun, lit)
+    surface = same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun)
+    flags += surface_flags(surface)
     flags += illumination_flags(illum, est, result.log_ratio)
     if est.cancels_albedo:
         flags += method_disagreement(result, estimators.estimate_mean(inp))
@@ -284,4 +288,4 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         shadow_snr=float(snr), lit_level=ls.level, shadow_level=ss.level,
         n_tiles=result.n_units or min(ls.n_tiles, ss.n_tiles),
         log_ratio_se=se, texture_lit=tex_l, texture_shadow=tex_s, illumination=illum, band=bnd,
-        log_ratio_se_statistical=se_stat, ratio_ci_statistical=ci_stat)
+        log_ratio_se_statistical=se_stat, ratio_ci_statistical=ci_stat, surface=surface)

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import DecodeError, RegionError, SegmentationError
 from ..io.decode import read_mask
 from .blockmap import binary_opening_cross, distance_to, gaussian_nearest, largest_component, otsu_threshold
+from .surface import refuse_unless_one_surface
 from .tiles import TileStats, WindowMask, block_stats, check_disjoint, merge_grid, noise_sigma
 
 __all__ = ["Rect", "Polygon", "MaskRegion", "AutoRegions", "parse_rect", "parse_region_list",
@@ -280,7 +281,11 @@ def _check_sidecar(doc):
 
 #: Geometry kinds and the numbers each takes (see estimator.scene.skyview.sky_view_from_geometry).
 _GEOMETRY = {"wall": ("height", "distance"),
-             "canyon": ("height1", "distance1", "height2", "distance2")}
+             "canyon": ("height1", "distance1", "height2", "distance2"),
+             "plate": ("width", "length", "height"), "pole": ("diameter", "height", "distance")}
+#: Optional numbers of a kind (positions in metres east/north, azimuths in degrees; any sign).
+_GEOMETRY_OPTIONAL = {"wall": {"azimuth"}, "canyon": {"azimuth"}, "plate": {"x", "y", "azimuth"},
+                      "pole": {"azimuth"}}
 MAX_BOXES = 200
 
 
@@ -299,11 +304,13 @@ def check_geometry(geometry):
             raise RegionError(f"geometry key {side!r}: expected lit or shadow, e.g. {example}")
         (kind, v), = spec.items() if isinstance(spec, dict) and len(spec) == 1 else [(None, 0)]
         if kind in _GEOMETRY:
-            if not isinstance(v, dict) or set(v) != set(_GEOMETRY[kind]):
+            need, extra = set(_GEOMETRY[kind]), _GEOMETRY_OPTIONAL[kind]
+            if not isinstance(v, dict) or not need <= set(v) <= need | extra:
                 raise RegionError(f"{where}: {kind} must be {{{', '.join(_GEOMETRY[kind])}}} "
-                                  f"with numbers, got {_short(v)}")
+                                  f"with numbers (optionally {', '.join(sorted(extra))}), "
+                                  f"got {_short(v)}")
             for k, c in v.items():
-                _length(c, f"{where}: {kind} {k}")
+                _length(c, f"{where}: {kind} {k}", signed=k in extra)
         elif kind == "boxes":
             if (not isinstance(v, list) or not 0 < len(v) <= MAX_BOXES
                     or not all(isinstance(b, list) and len(b) == 5 for b in v)):
@@ -315,7 +322,7 @@ def check_geometry(geometry):
             if not _is_number(v) or not 0 < v <= 1:
                 raise RegionError(f"{where}: sky_view must be a number in (0, 1], got {_short(v)}")
         else:
-            raise RegionError(f"{where} must hold one of wall, canyon, boxes, sky_view, "
+            raise RegionError(f"{where} must hold one of wall, canyon, boxes, sky_view, plate, pole, "
                               f"got {_short(spec)}")
 
 
@@ -462,6 +469,7 @@ class AutoRegions:
     n_clipped_blocks: int = 0
     block_sums: np.ndarray = field(default=None, repr=False)
     block_counts: np.ndarray = field(default=None, repr=False)
+    _stats: dict = field(default_factory=dict, repr=False, compare=False)  # tile_stats' cache
 
     LABELS = {0: "not used", 1: "shadow", 2: "lit", 3: "edge band", 4: "clipped",
               5: "noise floor"}
@@ -476,20 +484,23 @@ class AutoRegions:
         Blocks are merged k x k into tiles of at least `tile` pixels, so a tile
         mean is never a single noisy pixel (its log would be biased).
         """
+        if (which, tile) in self._stats:  # the same-surface check summed them already
+            return self._stats[which, tile]
         k = self.tile_size(tile) // self.block
         sel = self.labels == {"lit": 2, "shadow": 1}[which]
         iy, ix = np.nonzero(sel)
         sums, counts, centers = merge_grid(self.block_sums[:, sel], self.block_counts[:, sel],
                                            iy // k, ix // k, k * self.block)
         wm = self.lit if which == "lit" else self.shadow
-        return TileStats(sums=sums, counts=counts, centers=centers, n_saturated=0,
-                         noise_sigma=noise_sigma(image, wm),
-                         channel_names=tuple(image.channel_names))
+        self._stats[which, tile] = TileStats(sums=sums, counts=counts, centers=centers,
+                                             n_saturated=0, noise_sigma=noise_sigma(image, wm),
+                                             channel_names=tuple(image.channel_names))
+        return self._stats[which, tile]
 
 
 def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.03, band_px=None,
                  target_blocks=300_000):
-    """Find a lit and a shadow region of the same surface automatically.
+    """Find a lit and a shadow region of the same surface automatically, or refuse.
 
     Blocks of the image (a whole number of CFA tiles, so channel gains average
     out) are thresholded on log value with Otsu's method after a light
@@ -516,7 +527,7 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     Raises
     ------
     SegmentationError
-        When the image has no clear lit/shadow structure.
+        When the image has no clear lit/shadow structure, or no one surface in sun and shade.
     """
     period = image.cfa_pattern.shape[0] if image.is_mosaic else 1
     h, w = image.shape
@@ -566,11 +577,10 @@ def find_regions(image, *, min_separation=3.0, max_valley=0.06, min_fraction=0.0
     if not lit_final.any() or not shadow_final.any():
         raise SegmentationError("after leaving out the edge band nothing is left of the lit or "
                                 "shadow region: give --lit and --shadow rectangles")
-    return AutoRegions(lit=_upsample(lit_final, block, image.shape),
-                       shadow=_upsample(shadow_final, block, image.shape),
-                       labels=labels, block=block, threshold_log=thr, separation=float(sep),
-                       band_blocks=band, n_clipped_blocks=n_clipped,
-                       block_sums=bsums, block_counts=bcounts)
+    return refuse_unless_one_surface(image, AutoRegions(  # no shadow: sky, water, two materials
+        lit=_upsample(lit_final, block, image.shape), shadow=_upsample(shadow_final, block, image.shape),
+        labels=labels, block=block, threshold_log=thr, separation=float(sep), band_blocks=band,
+        n_clipped_blocks=n_clipped, block_sums=bsums, block_counts=bcounts))
 
 
 def _block_log_means(bsums, bcounts, bsat):

@@ -13,12 +13,12 @@ or view factors of 1 are the textbook scene, and are reported as such.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from .. import radiometry as rad
 from ..constants import TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, InputValueError
-from .skyview import sky_view_from_geometry
+from .fractions import TEXTBOOK_OCCLUDER, geometry_fractions
 from .sun import MEAN_SUN, incidence_angle, parse_utc_offset, sun_from_metadata
 
 __all__ = ["MODELS", "SceneInputs", "SceneModel", "SolidAngleEstimate", "choose_scene_model",
@@ -47,7 +47,9 @@ class SceneInputs:
     utc_offset : datetime.tzinfo or None
         Time zone of the photo's EXIF time (for the sun's position).
     geometry : dict or None
-        The regions file's ``geometry`` entry (walls, canyons, boxes).
+        The regions file's ``geometry`` entry (walls, canyons, boxes, plates, poles).
+    sky : str
+        ``uniform`` (default), ``clear`` or ``cie:N``: the sky the geometry's fractions use.
     """
 
     model: str = "auto"
@@ -59,6 +61,7 @@ class SceneInputs:
     sky_view_shadow: float | None = None
     utc_offset: object = None
     geometry: dict | None = None
+    sky: str = "uniform"
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,10 @@ class SceneModel:
     sky_view_shadow: float = 1.0
     incidence_source: str = "assumed"
     view_source: str = "assumed"
+    sky: str = "uniform sky"
+    view_factor_lit: float | None = None   # V beside the F above, when a geometry gave both
+    view_factor_shadow: float | None = None
+    alternatives: tuple = ()               # (F_lit, F_shadow) of the other skies the interval spans
 
     def to_dict(self):
         d = asdict(self)
@@ -127,10 +134,11 @@ def choose_scene_model(incidence_rad=None, sky_view_lit=None, sky_view_shadow=No
     if inc != 0.0:
         return SceneModel("incidence",
                           f"sun incidence {math.degrees(inc):.4g} deg from {incidence_source}; "
-                          "open sky assumed" + tail, inc, incidence_source=incidence_source)
+                          f"open sky assumed; {TEXTBOOK_OCCLUDER}" + tail, inc,
+                          incidence_source=incidence_source)
     return SceneModel("textbook",
                       "no sun angle or sky view factors given: sun at zenith, open sky, "
-                      "horizontal surface assumed" + tail)
+                      f"horizontal surface assumed; {TEXTBOOK_OCCLUDER}" + tail)
 
 
 @dataclass(frozen=True)
@@ -228,6 +236,9 @@ class SolidAngleEstimate:
             "sun_incidence_deg": math.degrees(self.model.incidence_rad),
             "sky_view_lit": self.model.sky_view_lit,
             "sky_view_shadow": self.model.sky_view_shadow,
+            "sky": self.model.sky,
+            "view_factor_lit": self.model.view_factor_lit,
+            "view_factor_shadow": self.model.view_factor_shadow,
         }
 
 
@@ -264,6 +275,9 @@ def solve(ratio, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, *, ratio_ci=None,
         rci = ratio_ci if ratio_ci is not None else (ratio, ratio)
         kci = luminance_ratio_ci if luminance_ratio_ci is not None else (luminance_ratio,) * 2
         ci = rad.solid_angle_interval(rci, kci, *args)
+        for fl, fs in model.alternatives:  # the sky's systematic: the interval spans each sky
+            lo, hi = rad.solid_angle_interval(rci, kci, model.incidence_rad, fl, fs)
+            ci = (min(ci[0], lo), max(ci[1], hi))
     if not max(omega, ci[1] if ci else 0.0) <= 2.0 * math.pi:
         raise InputValueError(_too_big(ratio, ratio_ci, luminance_ratio, luminance_ratio_ci, model,
                                        max(omega, ci[1] if ci else 0.0)))
@@ -322,22 +336,36 @@ def _incidence(image, scene):
     return inc, source, ""
 
 
-def _view_factors(scene):
-    """(V_lit, V_shadow, source) from the user, else from the regions file's geometry."""
+def _view_factors(scene, image):
+    """(F_lit, F_shadow, source, fractions or None) from the user, else from the geometry."""
     if scene.sky_view_lit is not None or scene.sky_view_shadow is not None:
-        return scene.sky_view_lit, scene.sky_view_shadow, "given"
-    vl = vs = None
-    srcs = []
+        return scene.sky_view_lit, scene.sky_view_shadow, "given", None
     geometry = scene.geometry or {}
-    if "lit" in geometry:
-        vl, why = sky_view_from_geometry(geometry["lit"])
-        srcs.append(f"lit: {why}")
-    if "shadow" in geometry:
-        vs, why = sky_view_from_geometry(geometry["shadow"])
-        srcs.append(f"shadow: {why}")
-    if not srcs:
-        return None, None, "given"
-    return vl, vs, "from the regions file's geometry: " + ", ".join(srcs)
+    if not ("lit" in geometry or "shadow" in geometry):
+        if scene.sky != "uniform":
+            raise EstimatorError(f"--sky {scene.sky} matters only with an occluder geometry in "
+                                 "the regions file (what the occluder hides of that sky); add "
+                                 "one (docs/physics.md) or drop --sky")
+        return None, None, "given", None
+    zs, az = _sun_for_geometry(image, scene)
+    fr = geometry_fractions(geometry, scene.sky, zs, az)
+    return fr.fraction_lit, fr.fraction_shadow, fr.source, fr
+
+
+def _sun_for_geometry(image, scene):
+    """(zenith, azimuth) of the sun for the occluders: the user's, else the photo's; None unknown."""
+    if scene.sun_zenith_rad is not None:
+        return scene.sun_zenith_rad, scene.sun_azimuth_rad
+    md = image.metadata if image is not None else None
+    if md is None or not md.capture_time or md.gps_latitude_deg is None:
+        return None, None
+    tz = scene.utc_offset if scene.utc_offset is not None else (
+        parse_utc_offset(md.utc_offset) if md.utc_offset else None)
+    try:
+        pos, _ = sun_from_metadata(md, tz)
+    except EstimatorError:
+        return None, None
+    return pos.zenith_rad, pos.azimuth_rad
 
 
 def resolve_scene_model(image=None, scene=SceneInputs()):
@@ -374,8 +402,14 @@ def resolve_scene_model(image=None, scene=SceneInputs()):
     if scene.model == "incidence" and inc is None:
         raise EstimatorError("--model incidence needs the sun's angle: give --sun-zenith or "
                              "--sun-elevation, or a photo with capture time and GPS")
-    vl, vs, v_src = _view_factors(scene)
+    vl, vs, v_src, fr = _view_factors(scene, image)
     if scene.model == "sky_view" and vl is None and vs is None:
         raise EstimatorError("--model sky_view needs view factors: give --sky-view-lit/"
                              "--sky-view-shadow or a geometry entry in the regions file")
-    return choose_scene_model(inc, vl, vs, inc_src, v_src, note)
+    m = choose_scene_model(inc, vl, vs, inc_src, v_src, note)
+    if fr is not None:
+        reason = m.reason if fr.sky == "uniform sky" else m.reason.replace(
+            "sky view factors V_lit", "sky fractions F_lit").replace("V_shadow=", "F_shadow=")
+        m = replace(m, reason=reason, sky=fr.sky, view_factor_lit=fr.view_lit,
+                    view_factor_shadow=fr.view_shadow, alternatives=fr.alternatives)
+    return m

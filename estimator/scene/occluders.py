@@ -21,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import InputValueError
-from .sky import relative_luminance, sky_label
+from .sky import luminance_from_chi, sky_label
 
 __all__ = ["KINDS", "direction_grid", "plate_blocked", "pole_blocked", "wall_blocked",
            "boxes_blocked", "blocked_mask", "SkyFraction", "sky_fraction", "placed",
@@ -43,19 +43,17 @@ N_ZENITH, N_AZIMUTH = 256, 512
 
 @lru_cache(maxsize=4)
 def direction_grid(n_zenith=N_ZENITH, n_azimuth=N_AZIMUTH):
-    """(zenith, azimuth, dx, dy, dz, weights) of the upper hemisphere; weights sum to 1.
-
-    Weights are the projected solid angle of each cell over pi, so ``sum(w * L * seen)
-    / sum(w * L)`` is the fraction of a horizontal patch's sky irradiance it receives.
+    """(zenith (n, 1), azimuth (1, m), dx, dy (n, m), dz (n, 1), weights (n, 1)) of the upper
+    hemisphere's cell midpoints; each cell's weight is its projected solid angle over pi,
+    normalised so that the n x m cells sum to 1 (so ``sum(w * L * seen) / sum(w * L)`` is
+    the fraction of a horizontal patch's sky irradiance it receives).
     """
-    z = (np.arange(n_zenith) + 0.5) * (math.pi / 2 / n_zenith)
-    a = (np.arange(n_azimuth) + 0.5) * (2 * math.pi / n_azimuth)
-    zz, aa = np.meshgrid(z, a, indexing="ij")
-    sz = np.sin(zz)
-    dx, dy, dz = sz * np.sin(aa), sz * np.cos(aa), np.cos(zz)
-    w = dz * sz
-    w /= w.sum()
-    out = (zz, aa, dx, dy, dz, w)
+    z = ((np.arange(n_zenith) + 0.5) * (math.pi / 2 / n_zenith))[:, None]
+    a = ((np.arange(n_azimuth) + 0.5) * (2 * math.pi / n_azimuth))[None, :]
+    sz, cz = np.sin(z), np.cos(z)  # trigonometry on the axes, then products
+    dx, dy = sz * np.sin(a), sz * np.cos(a)
+    w = cz * sz / (n_azimuth * float((cz * sz).sum()))
+    out = (z, a, dx, dy, cz, w)
     for arr in out:
         arr.setflags(write=False)
     return out
@@ -191,25 +189,47 @@ class SkyFraction:
     sun_hidden: bool
 
 
+#: Grid of the whole sky's total (smooth: a coarse grid is exact to ~1e-4 of it, which
+#: moves F by less than 1e-4 of the hidden part).
+N_TOTAL = 96
+
+
+def _chi(dx, dy, dz, sun_zenith_rad, sun_azimuth_rad):
+    """Angle of directions from the sun. [rad]"""
+    s = math.sin(sun_zenith_rad)
+    cos_chi = dx * (s * math.sin(sun_azimuth_rad)) + dy * (s * math.cos(sun_azimuth_rad))
+    cos_chi += dz * math.cos(sun_zenith_rad)
+    return np.arccos(np.clip(cos_chi, -1.0, 1.0))
+
+
 @lru_cache(maxsize=32)
-def _sky_weights(sky, sun_zenith_rad, sun_azimuth_rad):
-    zz, aa, _, _, _, w = direction_grid()
-    if sky == "uniform":
-        return w
-    lum = w * relative_luminance(sky, zz, aa, sun_zenith_rad, sun_azimuth_rad)
-    lum /= lum.sum()
-    lum.setflags(write=False)
-    return lum
+def _sky_total(sky, sun_zenith_rad):
+    """sum(w L / L_z) over the hemisphere (grid weights summing to 1), sun at azimuth 0."""
+    z, _, dx, dy, dz, w = direction_grid(N_TOTAL, 2 * N_TOTAL)
+    lum = luminance_from_chi(sky, z, _chi(dx, dy, dz, sun_zenith_rad, 0.0), sun_zenith_rad)
+    return float((w * lum).sum())
+
+
+@lru_cache(maxsize=16)
+def _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad):
+    """(rows, cols) of the fine grid's cells the geometry blocks."""
+    _, _, dx, dy, dz, _ = direction_grid()
+    return np.nonzero(blocked_mask(json.loads(spec_json), side, (dx, dy, dz), sun_zenith_rad,
+                                   sun_azimuth_rad))
 
 
 @lru_cache(maxsize=64)
-def _fractions(spec_json, side, skies, sun_zenith_rad, sun_azimuth_rad):
-    spec = json.loads(spec_json)
-    _, _, dx, dy, dz, w = direction_grid()
-    seen = ~blocked_mask(spec, side, (dx, dy, dz), sun_zenith_rad, sun_azimuth_rad)
-    v = float(w[seen].sum())
-    fs = tuple(float(_sky_weights(s, sun_zenith_rad, sun_azimuth_rad)[seen].sum()) for s in skies)
-    return v, fs
+def _fractions(spec_json, side, sky, sun_zenith_rad, sun_azimuth_rad):
+    """(F, V): one minus the blocked cells' share; the luminance only where blocked."""
+    z, _, dx, dy, dz, w = direction_grid()
+    i, j = _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad)
+    wb = w[i, 0]
+    v = 1.0 - float(wb.sum())
+    if sky == "uniform":
+        return v, v
+    chi = _chi(dx[i, j], dy[i, j], dz[i, 0], sun_zenith_rad, sun_azimuth_rad)
+    lum = luminance_from_chi(sky, z[i, 0], chi, sun_zenith_rad)
+    return 1.0 - float((wb * lum).sum()) / _sky_total(sky, sun_zenith_rad), v
 
 
 def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=0.0):
@@ -232,7 +252,7 @@ def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=
     """
     key = json.dumps(spec, sort_keys=True)
     zs, az = float(sun_zenith_rad), float(sun_azimuth_rad) % (2 * math.pi)
-    v, (f,) = _fractions(key, side, (sky,), zs, az)
+    f, v = _fractions(key, side, sky, zs, az)
     return SkyFraction(f, v, sun_hidden(spec, side, zs, az))
 
 

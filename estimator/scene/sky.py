@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import InputValueError
 
 __all__ = ["CIE_SKY_TYPES", "SKY_NAMES", "CLEAR_TYPES", "parse_sky", "sky_label",
-           "relative_luminance", "gradation", "indicatrix"]
+           "relative_luminance", "luminance_from_chi", "gradation", "indicatrix"]
 
 #: Six gradation groups (a, b) and six indicatrix groups (c, d, e) of ISO 15469 table 1.
 _GRADATION = {1: (4.0, -0.70), 2: (1.1, -0.8), 3: (0.0, -1.0), 4: (-1.0, -0.55),
@@ -117,9 +117,14 @@ def relative_luminance(sky, zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth
     zs = float(sun_zenith_rad)
     if not 0.0 <= zs <= math.pi / 2:
         raise InputValueError(f"sun zenith must be in [0, 90] deg, got {math.degrees(zs):.4g}")
-    a, b, c, d, e = CIE_SKY_TYPES[sky]
     cos_chi = (math.cos(zs) * np.cos(z)
                + math.sin(zs) * np.sin(z) * np.cos(np.asarray(azimuth_rad, float) - sun_azimuth_rad))
-    chi = np.arccos(np.clip(cos_chi, -1.0, 1.0))
-    norm = indicatrix(zs, c, d, e) * gradation(0.0, a, b)
-    return indicatrix(chi, c, d, e) * gradation(z, a, b) / norm
+    return luminance_from_chi(sky, z, np.arccos(np.clip(cos_chi, -1.0, 1.0)), zs)
+
+
+def luminance_from_chi(sky, zenith_rad, chi_rad, sun_zenith_rad):
+    """L / L_z of a CIE type from the zenith angle and the angle chi to the sun (broadcast;
+    the gradation depends on the zenith only, so a column of zenith angles is enough)."""
+    a, b, c, d, e = CIE_SKY_TYPES[sky]
+    norm = indicatrix(sun_zenith_rad, c, d, e) * gradation(0.0, a, b)
+    return indicatrix(chi_rad, c, d, e) * (gradation(zenith_rad, a, b) / norm)

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ..errors import InputValueError
+from .occluders import boxes_blocked
 
 __all__ = ["sky_view_wall", "sky_view_canyon", "sky_view_boxes", "sky_view_from_geometry"]
 
@@ -75,22 +76,7 @@ def sky_view_boxes(boxes, n_theta=256, n_phi=512):
     cos_t = np.sqrt(u)[:, None]
     sin_t = np.sqrt(1 - u)[:, None]
     dx, dy, dz = sin_t * np.cos(phi)[None, :], sin_t * np.sin(phi)[None, :], cos_t + 0 * phi
-    blocked = np.zeros(dx.shape, bool)
-    for box in boxes:
-        x0, x1, y0, y1, h = (float(v) for v in box)
-        if x1 <= x0 or y1 <= y0 or h <= 0:
-            raise InputValueError(f"box {box!r} must have x0 < x1, y0 < y1 and height > 0")
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tx0, tx1 = x0 / dx, x1 / dx
-            ty0, ty1 = y0 / dy, y1 / dy
-            t_in = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
-            t_out = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
-            # rays parallel to a slab: inside it for all t, or never
-            t_in = np.where(dx == 0, np.where((x0 <= 0) & (0 <= x1), t_in, np.inf), t_in)
-            t_in = np.where(dy == 0, np.where((y0 <= 0) & (0 <= y1), t_in, np.inf), t_in)
-        t_in = np.maximum(t_in, 0.0)
-        hit = (t_in < t_out) & (t_in * dz < h)  # enters the footprint below the box top
-        blocked |= hit
+    blocked = boxes_blocked(dx, dy, dz, boxes)
     return float(1.0 - blocked.mean())
 
 

@@ -1,0 +1,221 @@
+"""Are the lit and shadow regions one surface in sun and in shade?
+
+The ratio is a solid angle only when the albedo cancels: the two regions must be one
+material, one in sun + sky and one in sky alone. Two tests read the tile statistics the
+measurement already has (no pixel is read again):
+
+colour shift
+    Under sun + sky (lit) and sky alone (shade) every camera channel of one material obeys
+    ``r_c - b = q_c (r_Y - b)``, with ``q_c`` fixed by the colours of sun and sky through the
+    photo's matrix (:func:`estimator.colour.spectral.channel_excess_ratios`; R above 1, B
+    below). Sky, water (a mirror of the sky) or another material on one side breaks it:
+    sky over grass gives a blue ratio far above the red one.
+texture
+    One material has the same albedo spread between tiles in sun and in shade; sky or calm
+    water beside a textured ground differ several times over.
+
+The thresholds are looser than the flags of one surface (``channel_disagreement``,
+``mixed_materials``): a coloured surface, or sunlit grass with its blades' shadows, must
+pass; only what no single surface in sun and shade gives fails.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..colour.bands import rgb_weights
+from ..errors import SegmentationError
+from .flags import MIXED_TEXTURE, Flag, expected_excess_band
+from .tiles import coarsen, texture
+
+__all__ = ["SurfaceCheck", "SURFACE_Q_MARGIN", "SURFACE_TEXTURE_RATIO", "SURFACE_TEXTURE_GAP",
+           "same_surface", "surface_flags", "refuse_unless_one_surface", "check_found"]
+
+#: Widening of the daylight excess-ratio band (``flags.expected_excess_band``) for one
+#: surface: the 25 ColorChecker patches (2 cameras, sun at 0/40/70 deg, SPCTRL2) lie within
+#: 0.15 of the neutral band (blue and purple, through a Sigma's sensitivities). [unitless]
+SURFACE_Q_MARGIN = 0.25
+#: Texture (albedo spread, log units) of one region this many times the other's, and by at
+#: least SURFACE_TEXTURE_GAP, is not one material: sunlit grass shows about twice the spread
+#: of shaded grass (its blades' shadows), sky or calm water beside ground ten times.
+SURFACE_TEXTURE_RATIO = 4.0
+SURFACE_TEXTURE_GAP = 0.08
+#: Smallest excess of the luminance ratio over the no-sun ratio for the colour test: below,
+#: q is noise over noise (and `ratio_near_one` speaks). [unitless]
+MIN_EXCESS = 0.05
+#: A "lit" region this much darker than the shadow (log units, and 3 sd) is not in the sun.
+DARKER = 0.05
+#: Tile statistics correlate over a few tiles: the standard error of a region's colour
+#: from its tiles, as if independent, times this.
+CORRELATION_INFLATION = 2.0
+
+
+@dataclass(frozen=True)
+class SurfaceCheck:
+    """The verdict of :func:`same_surface`.
+
+    Attributes
+    ----------
+    same : bool
+        No test failed.
+    reasons : tuple of str
+        Each failed test, for people.
+    excess_ratios : (float, float, float) or None
+        Measured ``q_c`` of camera R, G, B (None: the colour test could not run).
+    band : ((3,), (3,)) or None
+        The one-surface band of ``q_c`` (daylight's, widened by SURFACE_Q_MARGIN).
+    tested : tuple of str
+        The tests that ran (``colour``, ``texture``).
+    """
+
+    same: bool
+    reasons: tuple
+    excess_ratios: tuple | None
+    band: tuple | None
+    tested: tuple
+
+
+def _colour_parts(image, stats, weights):
+    """(region mean camera R, G, B (3,), var of log Y, (3,) var of log chroma) from tiles."""
+    names = [n[0].upper() for n in image.channel_names]
+    per_tile, means = [], []
+    for col in "RGB":
+        chans = [c for c, n in enumerate(names) if n == col and stats.counts[c].sum() > 0]
+        if not chans:
+            return None
+        steps = [image.count_step(c) for c in chans]
+        # black-subtracted raw means: normalised means over one count
+        means.append(float(np.mean([stats.sums[c].sum() / stats.counts[c].sum() / s
+                                    for c, s in zip(chans, steps)])))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            per_tile.append(np.mean([stats.sums[c] / stats.counts[c] / s
+                                     for c, s in zip(chans, steps)], axis=0))
+    t = np.array(per_tile)
+    t = t[:, np.all(np.isfinite(t) & (t > 0), axis=0)]
+    means = np.array(means)
+    if t.shape[1] < 4:
+        return means, 0.0, np.zeros(3)
+    y = np.asarray(weights) @ t
+    ok = y > 0
+    t, y = t[:, ok], y[ok]
+    n = max(t.shape[1], 1)
+    var_y = float(np.var(np.log(y), ddof=1)) / n if n > 1 else 0.0
+    var_c = np.var(np.log(t / y), axis=1, ddof=1) / n if n > 1 else np.zeros(3)
+    return means, var_y, var_c
+
+
+def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
+    """((q (3,), band (lo, hi), sd (3,)) or None without a sun excess, r_Y, sd of log r_Y),
+    or None when the photo cannot tell (no colour matrix, no colour)."""
+    w_rgb, _, matrix, fallback = rgb_weights("luminance", image.metadata)
+    if matrix is None or fallback:
+        return None
+    if image.is_mosaic:
+        pl = _colour_parts(image, lit_stats, w_rgb)
+        ps = _colour_parts(image, shadow_stats, w_rgb)
+        if pl is None or ps is None:
+            return None
+        (ml, vyl, vcl), (ms, vys, vcs) = pl, ps
+    else:  # demosaiced: the preview's region colours (no tile spread: many blocks)
+        ml, ms = image.region_rgb(lit), image.region_rgb(shadow)
+        if ml is None or ms is None:
+            return None
+        vyl = vys = 0.0
+        vcl = vcs = np.zeros(3)
+    w = np.asarray(w_rgb)
+    if not (np.all(ml > 0) and np.all(ms > 0) and w @ ml > 0 and w @ ms > 0):
+        return None
+    r_c = ml / ms
+    r_y = float(w @ ml) / float(w @ ms)
+    excess = r_y - no_sun
+    if not excess > MIN_EXCESS:
+        return None, r_y, CORRELATION_INFLATION * math.sqrt(vyl + vys)
+    q = (r_c - no_sun) / excess
+    # delta method: q moves with the chroma ratio (r_c / excess per log unit) and with r_Y
+    var_log_rho = vcl + vcs
+    var_log_y = vyl + vys
+    dq_rho = r_c / excess
+    dq_y = r_y * no_sun * (1.0 - r_c / r_y) / excess ** 2
+    sd = CORRELATION_INFLATION * np.sqrt(dq_rho ** 2 * var_log_rho + dq_y ** 2 * var_log_y)
+    lo, hi = expected_excess_band(matrix)
+    return (q, (lo - SURFACE_Q_MARGIN, hi + SURFACE_Q_MARGIN), sd), r_y, 0.0
+
+
+def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, texture_shadow,
+                 no_sun=1.0):
+    """Whether two regions look like one surface in sun and in shade.
+
+    Parameters
+    ----------
+    image : LinearImage
+    lit, shadow : WindowMask
+        The regions (only demosaiced images read their preview colour through them).
+    lit_stats, shadow_stats : TileStats
+        Tile statistics (coarse ones are enough: a few thousand tiles).
+    texture_lit, texture_shadow : float
+        Albedo spread of each (:func:`estimator.measure.tiles.texture`).
+    no_sun : float
+        The ratio without sun, V_lit / V_shadow.
+
+    Returns
+    -------
+    SurfaceCheck
+    """
+    reasons, tested = [], ["texture"]
+    big, small = max(texture_lit, texture_shadow), min(texture_lit, texture_shadow)
+    if (big > MIXED_TEXTURE and big - small > SURFACE_TEXTURE_GAP
+            and big > SURFACE_TEXTURE_RATIO * small):
+        smooth = "lit" if texture_lit < texture_shadow else "shadow"
+        reasons.append(f"the {smooth} region is {big / max(small, 1e-3):.0f}x smoother (albedo "
+                       f"spread {texture_lit:.3f} lit, {texture_shadow:.3f} shadow): sky, water "
+                       "or another material")
+    got = _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun)
+    col, q, band = (got[0] if got else None), None, None
+    if got and math.log(got[1] / no_sun) < -max(DARKER, 3 * got[2]):
+        reasons.append(f"the lit region is darker than the shadow (ratio {got[1]:.3g}, below the "
+                       f"no-sun ratio {no_sun:.3g}): the regions are swapped or not one surface")
+    if col is not None:
+        tested.append("colour")
+        q, (lo, hi), sd = col
+        odd = [f"{name} x{q[k]:.2f} (one surface {lo[k]:.2f}-{hi[k]:.2f})"
+               for k, name in enumerate("RGB") if q[k] < lo[k] - 3 * sd[k] or q[k] > hi[k] + 3 * sd[k]]
+        if odd:
+            reasons.append("the colour change from lit to shadow is not daylight's from sun to "
+                           f"shade (channel excess {', '.join(odd)}): sky, water, or two "
+                           "materials")
+        q, band = tuple(float(v) for v in q), (tuple(lo), tuple(hi))
+    return SurfaceCheck(same=not reasons, reasons=tuple(reasons), excess_ratios=q, band=band,
+                        tested=tuple(tested))
+
+
+def surface_flags(check):
+    """`different_surfaces` for user regions that are not one surface in sun and shade."""
+    if check is None or check.same:
+        return []
+    return [Flag("different_surfaces", "the lit and shadow regions are not one surface in sun "
+                 f"and in shade ({'; '.join(check.reasons)}): the ratio is of two materials, so "
+                 "the answer is not a solid angle; redraw both regions on one surface on either "
+                 "side of a shadow edge (`sunangle pick`)")]
+
+
+def refuse_unless_one_surface(image, found):
+    """`found` (:class:`AutoRegions`) when it is one surface in sun and shade; else
+    SegmentationError naming what failed and `sunangle pick` as the way on."""
+    check = check_found(image, found)
+    if not check.same:
+        raise SegmentationError("the regions found are not one surface in sun and in shade ("
+                                + "; ".join(check.reasons) + "): the photo may hold no shadow; "
+                                "draw the regions with `sunangle pick`, or give --lit and --shadow")
+    return found
+
+
+def check_found(image, found, tile=16):
+    """:func:`same_surface` of a region finder's result (:class:`AutoRegions`), from its
+    block sums (cached there: the measurement reuses them)."""
+    t = found.tile_size(tile)
+    lc, _ = coarsen(found.tile_stats(image, "lit", tile), t)
+    sc, _ = coarsen(found.tile_stats(image, "shadow", tile), t)
+    return same_surface(image, found.lit, found.shadow, lc, sc, texture(lc), texture(sc))

@@ -1,0 +1,103 @@
+"""The lit and shadow patches' sky fractions from the regions file's geometry and a sky.
+
+``Omega = pi (r F_shadow - F_lit) / (K cos theta_i)``, with F the fraction of the whole
+sky's horizontal irradiance a patch receives (``F = V`` on a uniform sky) and K keeping
+its textbook meaning, the sun's luminance over the sky's average ``E_sky / pi``.
+On a uniform sky the wall, canyon and box entries keep their closed forms
+(:mod:`estimator.scene.skyview`); plates and poles, and every kind under a CIE sky, are
+summed over the hemisphere (:mod:`estimator.scene.occluders`). ``clear`` is CIE type 12
+with the spread of the clear types 11-13 as a systematic in the interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import EstimatorError
+from .occluders import describe, needs_sun_azimuth, sky_fraction
+from .sky import CLEAR_TYPES, parse_sky, sky_label
+from .skyview import sky_view_from_geometry
+
+__all__ = ["GeometryFractions", "geometry_fractions", "TEXTBOOK_OCCLUDER"]
+
+#: What the textbook assumes about the occluder, stated whenever no geometry is given.
+TEXTBOOK_OCCLUDER = ("the occluder hides only the sun (not the bright sky around it; "
+                     "describe it in the regions file's geometry, docs/physics.md)")
+
+
+@dataclass(frozen=True)
+class GeometryFractions:
+    """Sky fractions F and view factors V of the two patches (None: open sky, 1).
+
+    ``alternatives`` holds (F_lit, F_shadow) under the other skies the interval spans.
+    """
+
+    fraction_lit: float | None
+    fraction_shadow: float | None
+    view_lit: float | None
+    view_shadow: float | None
+    source: str
+    sky: str
+    alternatives: tuple = ()
+
+
+def _side(spec, side, sky, zs, az):
+    """(F, V, why) of one side."""
+    (kind, v), = spec.items()
+    if kind == "sky_view":
+        return float(v), float(v), "given" + ("" if sky == "uniform" else " V, taken as F")
+    if sky == "uniform" and kind in ("wall", "canyon", "boxes"):
+        val, why = sky_view_from_geometry(spec)
+        return val, val, why
+    got = sky_fraction(spec, side, sky, zs, az)
+    why = describe(spec) + ("" if got.sun_hidden or side == "lit" else
+                            " (it does not hide the sun from this patch: check the geometry)")
+    return got.fraction, got.view_factor, why
+
+
+def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth_rad=None):
+    """F and V of the lit and shadow patches from a regions file's ``geometry``.
+
+    Parameters
+    ----------
+    geometry : dict
+        ``{"lit": {kind: ...}, "shadow": {kind: ...}}`` (either side may be absent).
+    sky : str
+        ``uniform``, ``clear`` or ``cie:N``.
+    sun_zenith_rad, sun_azimuth_rad : float or None
+        The sun's position (azimuth east of north, the geometry's frame). [rad]
+
+    Returns
+    -------
+    GeometryFractions
+    """
+    parsed = parse_sky(sky)
+    sides = [s for s in ("lit", "shadow") if s in geometry]
+    placed = [s for s in sides if next(iter(geometry[s])) != "sky_view"]
+    if parsed != "uniform" and placed and sun_zenith_rad is None:
+        raise EstimatorError(f"--sky {sky} with an occluder geometry needs the sun's position: "
+                             "give --sun-zenith (and --sun-azimuth), or a photo with time and GPS")
+    if (parsed != "uniform" and sun_azimuth_rad is None
+            and any(needs_sun_azimuth(geometry[s]) for s in placed)):
+        raise EstimatorError(f"--sky {sky}: the geometry places its occluders itself, so the "
+                             "sun's azimuth matters: give --sun-azimuth (east of north, as the "
+                             "geometry's azimuths), or a photo with time and GPS")
+    zs = 0.0 if sun_zenith_rad is None else float(sun_zenith_rad)
+    az = 0.0 if sun_azimuth_rad is None else float(sun_azimuth_rad)
+    out, whys = {}, []
+    for s in sides:
+        f, v, why = _side(geometry[s], s, parsed, zs, az)
+        out[s] = (f, v)
+        whys.append(f"{s}: {why}")
+    alts = ()
+    if str(sky).strip().lower() == "clear" and placed:
+        alts = tuple(tuple(_side(geometry[s], s, t, zs, az)[0] if s in out else 1.0
+                           for s in ("lit", "shadow")) for t in CLEAR_TYPES if t != parsed)
+    label = sky_label(parsed) + (" with types 11-13 in the interval" if alts else "")
+    src = ("from the regions file's geometry: " + ", ".join(whys) + f"; {label}"
+           + (f", sun zenith {math.degrees(zs):.3g} deg" if parsed != "uniform" else "")
+           + ("" if sun_zenith_rad is not None or not placed else
+              "; sun at zenith assumed for the occluder's placement"))
+    lit, sh = out.get("lit", (None, None)), out.get("shadow", (None, None))
+    return GeometryFractions(lit[0], sh[0], lit[1], sh[1], src, label, alts)

@@ -1,0 +1,124 @@
+"""One surface in sun and shade, or not: the finder refuses, user regions get `different_surfaces`.
+
+Issue 26, item 1: `--auto` on a photo with no shadow (sky, water, grass) printed 0.72x the
+real sun. The scenes are rendered spectrally (tests/surface_scenes.py): which pixels are one
+surface in sun and in shade is known.
+"""
+
+import io
+
+import numpy as np
+import pytest
+import surface_scenes as S
+
+from estimator.cli.command import main
+from estimator.colour.spectral import luminance_weights
+from estimator.errors import SegmentationError
+from estimator.measure import surface
+from estimator.measure.ratio import measure_ratio
+from estimator.measure.regions import find_regions
+from estimator.measure.tiles import WindowMask, region_tile_stats
+from estimator.pipeline import measure_image
+from estimator.sample import sample_path
+
+H, W = 400, 600
+
+
+def _halves(image, gap=40):
+    """Left and right halves as lit and shadow, `gap` px clear of the middle and the frame."""
+    return (WindowMask.rectangle(gap, H - gap, gap, W // 2 - gap),
+            WindowMask.rectangle(gap, H - gap, W // 2 + gap, W - gap))
+
+
+def test_no_shadow_landscape_is_refused_by_the_finder():
+    with pytest.raises(SegmentationError) as exc:
+        find_regions(S.landscape())
+    msg = str(exc.value)
+    assert "not one surface in sun and in shade" in msg and "`sunangle pick`" in msg
+    assert "smoother" in msg and "not daylight's" in msg  # sky beside grass fails both tests
+
+
+def test_no_shadow_landscape_dng_auto_exits_2_with_one_line(tmp_path, capsys):
+    path = S.write_dng(S.landscape(), tmp_path / "landscape.dng")
+    assert main(["measure", str(path), "--auto"], out=io.StringIO()) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sunangle pick" in err[0]
+
+
+def test_sky_and_water_against_grass_as_user_regions_are_flagged():
+    img = S.landscape()
+    lit = WindowMask.rectangle(10, int(0.5 * H), 20, W - 20)       # sky and water
+    shadow = WindowMask.rectangle(int(0.6 * H), H - 10, 20, W - 20)  # grass, in sun too
+    m = measure_ratio(img, lit, shadow)
+    assert "different_surfaces" in m.flag_names
+    msg = next(f.message for f in m.flags if f.name == "different_surfaces")
+    assert "not a solid angle" in msg and "`sunangle pick`" in msg
+
+
+@pytest.mark.parametrize("left, right, sd, test", [
+    ("neutral 8 (.23 D)", "dark skin", (0.05, 0.05), "colour"),   # grey beside brown, same light
+    ("neutral 8 (.23 D)", "orange", (0.05, 0.05), "colour"),
+    ("neutral 8 (.23 D)", "neutral 3.5 (1.05 D)", (0.2, 0.01), "texture"),  # two greys: only texture
+])
+def test_two_materials_in_the_same_light(left, right, sd, test):
+    img = S.two_materials(left, right, sd=sd)
+    with pytest.raises(SegmentationError, match="not one surface"):
+        find_regions(img)
+    m = measure_ratio(img, *_halves(img))
+    assert "different_surfaces" in m.flag_names
+    assert ("smoother" in " ".join(m.surface.reasons)) == (test == "texture")
+    assert ("not daylight's" in " ".join(m.surface.reasons)) == (test == "colour")
+
+
+@pytest.mark.parametrize("material, sd", [("neutral 5 (.70 D)", 0.05), ("foliage", 0.2),
+                                          ("blue", 0.05), ("purple", 0.05), ("yellow", 0.05)])
+def test_one_surface_in_sun_and_shade_passes(material, sd):
+    # coloured surfaces included: their excess ratios leave the neutral band (the
+    # `coloured_surface` flag) but stay inside the one-surface band
+    img = S.sun_and_shade(material, sd=sd)
+    found = find_regions(img)
+    res = measure_image(img, found.lit, found.shadow, auto=found, region_source="auto")
+    for m in (res.measurement, measure_ratio(img, *_halves(img))):
+        assert m.surface.same and "colour" in m.surface.tested
+        assert "different_surfaces" not in m.flag_names
+        q, (lo, hi) = np.array(m.surface.excess_ratios), m.surface.band
+        assert np.all(q > np.array(lo)) and np.all(q < np.array(hi))
+        assert q[0] > q[1] > q[2]  # daylight: the red ratio above the green, the blue below
+
+
+def test_the_excess_ratios_are_the_spectral_truth():
+    # sun and shade of one grey: q_c = (r_c - 1)/(r_Y - 1) with the rendered channel ratios
+    # and Y through the photo's matrix (noise only: no texture)
+    img = S.sun_and_shade("neutral 5 (.70 D)", sd=0.0)
+    m = measure_ratio(img, *_halves(img))
+    lit, shade = (np.array(S.response("neutral 5 (.70 D)", li)) for li in ("sun", "shade"))
+    wy = luminance_weights(S._light()[2])
+    r_c, r_y = lit / shade, (wy @ lit) / (wy @ shade)
+    assert np.allclose(m.surface.excess_ratios, (r_c - 1) / (r_y - 1), atol=0.005)
+
+
+@pytest.mark.parametrize("name", ["textbook", "realsun", "hard"])
+@pytest.mark.parametrize("mode", ["mosaic", "rgb"])
+def test_bundled_samples_are_one_surface(name, mode):
+    out = io.StringIO()
+    for regions in (["--auto"], ["--regions", sample_path(f"{name}.json")]):
+        assert main(["measure", sample_path(f"{name}.dng"), *regions, "--mode", mode, "--json"],
+                    out=out) == 0
+        assert "different_surfaces" not in out.getvalue()
+
+
+@pytest.mark.parametrize("tl, ts, failed", [
+    (0.125, 0.010, True),    # grass beside sky
+    (0.125, 0.040, False),   # 3.1x: sunlit grass's blade shadows against shade can do that
+    (0.100, 0.019, True),    # 5.3x and 0.081 apart
+    (0.100, 0.021, False),   # 4.8x but 0.079 apart: under SURFACE_TEXTURE_GAP
+    (0.164, 0.041, False),   # 0.123 apart but 4.0x: not above SURFACE_TEXTURE_RATIO
+    (0.039, 0.001, False),   # both under MIXED_TEXTURE: a smooth surface
+])
+def test_texture_thresholds(tl, ts, failed):
+    img = S.sun_and_shade(sd=0.0)
+    lit, shadow = _halves(img)
+    chk = surface.same_surface(img, lit, shadow, region_tile_stats(img, lit, 16),
+                               region_tile_stats(img, shadow, 16), tl, ts)
+    assert (not chk.same) == failed
+    assert all(r.startswith("the shadow region is") for r in chk.reasons)

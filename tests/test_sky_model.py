@@ -1,0 +1,121 @@
+"""Sky fractions in the scene model: --sky, the geometry kinds, the clear sky's systematic."""
+
+import io
+import json
+import math
+
+import pytest
+
+from estimator import radiometry as rad
+from estimator.cli.command import main
+from estimator.errors import EstimatorError, RegionError
+from estimator.measure.regions import check_geometry
+from estimator.sample import sample_path
+from estimator.scene.fractions import geometry_fractions
+from estimator.scene.model import SceneInputs, resolve_scene_model, solve
+from estimator.scene.occluders import sky_fraction
+
+PLATE = {"shadow": {"plate": {"width": 0.3, "length": 0.3, "height": 1.0}}}
+
+
+def _model(sky, zenith_deg=0.0, geometry=PLATE, azimuth=None):
+    return resolve_scene_model(None, SceneInputs(
+        sun_zenith_rad=math.radians(zenith_deg), geometry=geometry, sky=sky,
+        sun_azimuth_rad=None if azimuth is None else math.radians(azimuth)))
+
+
+def test_omega_uses_the_sky_fraction():
+    m = _model("cie:12", 30)
+    fs = sky_fraction(PLATE["shadow"], "shadow", 12, math.radians(30)).fraction
+    assert m.sky_view_shadow == pytest.approx(fs) and m.sky_view_lit == 1.0
+    assert m.view_factor_shadow == pytest.approx(
+        sky_fraction(PLATE["shadow"], "shadow", "uniform", math.radians(30)).view_factor)
+    assert "F_shadow" in m.reason and "CIE sky type 12" in m.reason
+    est = solve(6.0, 300000.0, model=m)
+    assert est.solid_angle_sr == pytest.approx(math.pi * (6.0 * fs - 1) / (3e5 * math.cos(math.radians(30))))
+
+
+def test_clear_sky_interval_spans_types_11_to_13():
+    clear, exact = _model("clear", 30), _model("cie:12", 30)
+    assert clear.sky_view_shadow == exact.sky_view_shadow
+    assert len(clear.alternatives) == 2
+    a = solve(6.0, 3e5, ratio_ci=(5.99, 6.01), model=exact).solid_angle_ci_sr
+    b = solve(6.0, 3e5, ratio_ci=(5.99, 6.01), model=clear).solid_angle_ci_sr
+    assert b[0] <= a[0] and b[1] >= a[1] and (b[0] < a[0] or b[1] > a[1])
+    for fl, fs in clear.alternatives:  # each clear type's answer lies inside
+        om = rad.sun_solid_angle(6.0, 3e5, math.radians(30), fl, fs)
+        assert b[0] <= om <= b[1]
+
+
+def test_uniform_sky_keeps_the_closed_forms():
+    wall = {"shadow": {"wall": {"height": 1.0, "distance": 0.5}}}
+    m = _model("uniform", 40, wall)
+    assert m.sky_view_shadow == pytest.approx(0.5 * (1 + 0.5 / math.hypot(0.5, 1.0)), rel=1e-12)
+    assert m.alternatives == ()
+
+
+def test_wall_issue_numbers_through_the_model():
+    wall = {"shadow": {"wall": {"height": 1.0, "distance": 0.5}}}
+    m = _model("clear", 40, wall)
+    assert m.sky_view_shadow == pytest.approx(0.50, abs=0.005)
+    assert m.view_factor_shadow == pytest.approx(0.72, abs=0.005)
+
+
+def test_a_cie_sky_needs_the_sun():
+    with pytest.raises(EstimatorError, match="needs the sun's position"):
+        resolve_scene_model(None, SceneInputs(geometry=PLATE, sky="clear"))
+    boxes = {"shadow": {"boxes": [[0.2, 1, -0.5, 0.5, 1]]}}
+    with pytest.raises(EstimatorError, match="give --sun-azimuth"):
+        _model("clear", 30, boxes)
+    assert _model("clear", 30, boxes, azimuth=90).sky_view_shadow < 1
+
+
+def test_sky_without_geometry_is_refused_and_textbook_says_what_it_assumes():
+    with pytest.raises(EstimatorError, match="matters only with an occluder geometry"):
+        resolve_scene_model(None, SceneInputs(sky="clear"))
+    for m in (resolve_scene_model(None, SceneInputs()),
+              resolve_scene_model(None, SceneInputs(sun_zenith_rad=0.5))):
+        assert "the occluder hides only the sun" in m.reason
+
+
+def test_unhidden_sun_is_pointed_out():
+    fr = geometry_fractions({"shadow": {"pole": {"diameter": 0.05, "height": 1, "distance": 1,
+                                                 "azimuth": 180}}}, "clear", 0.5, 0.0)
+    assert "does not hide the sun" in fr.source
+
+
+def test_regions_file_accepts_the_new_kinds_and_refuses_typos():
+    check_geometry({"shadow": {"plate": {"width": 0.3, "length": 0.3, "height": 1, "x": -0.2,
+                                         "y": 0.1, "azimuth": -30}},
+                    "lit": {"pole": {"diameter": 0.1, "height": 2, "distance": 1}}})
+    check_geometry({"shadow": {"wall": {"height": 1, "distance": 0.5, "azimuth": 120}}})
+    with pytest.raises(RegionError, match="plate must be"):
+        check_geometry({"shadow": {"plate": {"width": 0.3, "height": 1}}})
+    with pytest.raises(RegionError, match="plate must be"):
+        check_geometry({"shadow": {"plate": {"width": 0.3, "length": 1, "height": 1, "hue": 2}}})
+    with pytest.raises(RegionError, match="height must be a finite number >= 0"):
+        check_geometry({"shadow": {"pole": {"diameter": 0.1, "height": -2, "distance": 1}}})
+
+
+def _measure(tmp_path, *extra, geometry=PLATE):
+    doc = json.loads(open(sample_path("textbook.json")).read())
+    doc["geometry"] = geometry
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps(doc))
+    out = io.StringIO()
+    code = main(["measure", sample_path("textbook.dng"), "--regions", str(p), "--json", *extra],
+                out=out)
+    return code, (json.loads(out.getvalue()) if code == 0 else None)
+
+
+def test_cli_sky_option(tmp_path):
+    code, u = _measure(tmp_path, "--sun-zenith", "0")
+    code2, c = _measure(tmp_path, "--sun-zenith", "0", "--sky", "clear")
+    assert code == code2 == 0
+    assert u["sky"] == "uniform sky" and c["sky"].startswith("CIE sky type 12")
+    assert c["sky_view_shadow"] == pytest.approx(0.932, abs=1e-3)
+    assert c["view_factor_shadow"] == pytest.approx(u["sky_view_shadow"])
+    assert c["solid_angle_sr"] < u["solid_angle_sr"]  # more hidden sky: less sun needed
+    with pytest.raises(SystemExit) as e:
+        main(["measure", "x.dng", "--sky", "cie:16"], out=io.StringIO())
+    assert e.value.code == 2
