@@ -7,6 +7,7 @@ the same input (no dates in PDF/SVG metadata, fixed SVG ids).
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import sys
@@ -16,7 +17,7 @@ import numpy as np
 
 from .constants import FIGURE_FORMATS, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError
-from .io.atomic import atomic_path
+from .io.atomic import atomic_path, check_output
 from .penumbra.profile import edge_profile
 
 __all__ = ["measurement_figure", "pitfall_figure", "speed_accuracy_figure", "stability_figure",
@@ -364,9 +365,14 @@ def save_figure(fig, path, *, force=False, dpi=110):
 
     meta = {".png": {"Software": None}, ".pdf": {"CreationDate": None, "Producer": None},
             ".svg": {"Date": None}}[ext]
+    # rendered in memory first: a backend whose write fails (a full disk) raises its own errors
+    # (the PDF writer: "Error -2 while flushing", AttributeError); a plain write fails cleanly
+    check_output([path], force)  # before the rendering
+    buf = io.BytesIO()
     with matplotlib.rc_context({"svg.hashsalt": "estimator"}):
-        with atomic_path(path, force) as tmp:
-            fig.savefig(tmp, format=ext[1:], dpi=dpi, metadata=meta)
+        fig.savefig(buf, format=ext[1:], dpi=dpi, metadata=meta)
+    with atomic_path(path, force) as tmp, open(tmp, "wb") as f:
+        f.write(buf.getbuffer())
     pyplot().close(fig)
     return path
 

@@ -229,3 +229,19 @@ def test_a_sun_larger_than_the_sky_names_the_inputs(capsys, argv, needle):
 def test_measure_at_a_grazing_sun_names_the_angle(good, capsys):
     argv = ["measure", good / "ok.dng", "--regions", good / "ok.json", "--sun-zenith", "89.999999"]
     refused(*run(argv, capsys), "check the sun's angle")
+
+
+# --------------------------------------------------- 17: the report on a full disk
+def test_demo_report_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
+    """A file-size limit stands in for the full disk: the PDF writer's own errors ("Error -2
+    while flushing", exit 1) came from writing while it compressed; nothing on stdout either."""
+    code, out, err = _child("""
+        import resource, signal, sys
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+        from estimator.cli.command import main
+        sys.exit(main(["demo", "--report", "x.pdf"]))
+        """, cwd=tmp_path)
+    refused(code, out, err, "no space left")
+    assert listing(tmp_path) == []
+

@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import datetime
 import errno
+import io
 import math
 import os
 import sys
@@ -504,6 +505,7 @@ def cmd_demo(args, out):
     from ..sample import sample_path
     photo = sample_path("textbook.dng")
     res = measure_photo(photo, regions_file=sample_path("textbook.json"))
+    final, out = out, io.StringIO()  # printed whole after the report is written, or not at all
     if not args.json:
         print("Demo: the textbook scene (sun at zenith, open sky, r = 5, K = 300000),\n"
               "a synthetic DNG bundled with the package, measured with its sidecar regions.\n",
@@ -515,6 +517,7 @@ def cmd_demo(args, out):
         print(f"\ntruth:             ratio {t['ratio']:.6g}, solid angle "
               f"{t['solid_angle_sr']:.4g} sr (= 4*pi/300000); estimate off by "
               f"{100 * err:+.3f}%", file=out)
+    final.write(out.getvalue())
     return 0
 
 
