@@ -53,7 +53,9 @@ class PhotoResult:
             "channels": m["channels"],
             **{k: v for k, v in e.items() if k not in ("ratio", "ratio_ci")},
             "metadata": self.image.metadata.to_dict(),
-            "vignetting": self.vignetting,
+            "vignetting": vignetting_kind(self.vignetting),
+            "vignetting_detail": self.vignetting,
+            "dng_opcodes": list(self.image.dng_opcodes),
             **(self.geometry.to_dict() if self.geometry is not None else {}),
         }
         if self.truth is not None:
@@ -123,7 +125,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
 def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False, method="mean",
                   mode=None, luminance_ratio=TEXTBOOK_LUMINANCE_RATIO, luminance_ratio_ci=None,
                   scene=SceneInputs(), assume_linear=False, assume_srgb=False, band="luminance",
-                  vignetting="none", flat=None, penumbra=None):
+                  vignetting=None, flat=None, penumbra=None, ignore_gain_map=False):
     """Measure a photo file.
 
     Parameters
@@ -148,11 +150,16 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     band : str
         What the ratio is of: ``luminance`` (default), ``green``, ``red``, ``blue`` or
         ``channels`` (see :mod:`estimator.colour.bands`).
-    vignetting : {'none', 'flat', 'lensfun', 'auto'}
+    vignetting : {None, 'none', 'flat', 'lensfun', 'auto', 'dng_gain_map'}
         Vignetting correction: a flat-field frame (`flat`), the lens's lensfun profile
-        from the photo's metadata, or ``auto`` (the profile when lensfun knows the lens).
+        from the photo's metadata, ``auto`` (the DNG's own gain map, else the profile when
+        lensfun knows the lens), ``dng_gain_map`` (the DNG's GainMap / FixVignetteRadial
+        opcodes), ``none``; None (default): the DNG's gain map when it has one, else none.
     flat : str, optional
         Flat-field frame: same camera, lens, focal length and aperture.
+    ignore_gain_map : bool
+        Let a flat frame or a lens profile replace a DNG's own gain map (refused
+        otherwise: both would correct the shading twice).
     penumbra : dict, optional
         See :func:`measure_image`.
 
@@ -179,7 +186,7 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
         source = "file"
     _, image, vignetting_used = decode_for_measurement(
         path, mode, band=band, assume_linear=assume_linear, assume_srgb=assume_srgb,
-        vignetting=vignetting, flat=flat)
+        vignetting=vignetting, flat=flat, ignore_gain_map=ignore_gain_map)
     model = resolve_scene_model(image, scene)
     found = None
     if auto:
@@ -196,7 +203,16 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
 
 
 #: Vignetting corrections `measure_photo` knows.
-VIGNETTING = ("none", "flat", "lensfun", "auto")
+VIGNETTING = ("none", "flat", "lensfun", "auto", "dng_gain_map")
+
+
+def vignetting_kind(used):
+    """The correction's kind (dng_gain_map, flat, lensfun, none) from its one-line description."""
+    for prefix, kind in (("dng gain map", "dng_gain_map"), ("flat frame", "flat"),
+                         ("lensfun", "lensfun")):
+        if used.startswith(prefix):
+            return kind
+    return "none"
 
 
 def check_options(method, band, vignetting, flat):
@@ -204,7 +220,7 @@ def check_options(method, band, vignetting, flat):
     estimators.get(method)
     if band not in BANDS:
         raise RegionError(f"unknown band {band!r}; use one of {', '.join(BANDS)}")
-    if vignetting not in VIGNETTING:
+    if vignetting is not None and vignetting not in VIGNETTING:
         raise RegionError(f"unknown vignetting correction {vignetting!r}; use one of "
                           f"{', '.join(VIGNETTING)}")
     if (flat is not None) != (vignetting == "flat"):
@@ -213,19 +229,35 @@ def check_options(method, band, vignetting, flat):
 
 
 def decode_for_measurement(path, mode=None, *, band="luminance", assume_linear=False,
-                           assume_srgb=False, vignetting="none", flat=None):
+                           assume_srgb=False, vignetting=None, flat=None, ignore_gain_map=False):
     """(decoded, image, vignetting used): the photo as decoded, and with its vignetting
     gain divided out (the same object when there is none)."""
     decoded = load_linear(path, mode, assume_linear=assume_linear, assume_srgb=assume_srgb,
                           band=band)
-    gain, used = vignetting_gain(decoded, vignetting, flat)
+    gain, used = vignetting_gain(decoded, vignetting, flat, ignore_gain_map)
     return decoded, (decoded.with_gain(gain) if gain is not None else decoded), used
 
 
-def vignetting_gain(image, vignetting, flat=None):
-    """(gain or None, what was used) for a photo: a flat frame's gain, the lens profile, none."""
-    if vignetting == "none":
+def vignetting_gain(image, vignetting, flat=None, ignore_gain_map=False):
+    """(gain or None, what was used) for a photo: the DNG's own gain map, a flat frame's gain,
+    the lens profile, none.
+
+    The DNG's map is applied per pixel where the values are read (``LinearImage.window``:
+    the generic path, the raw-count fast path is off); see docs/raw_decoding.md.
+    """
+    own = image.dng_gain
+    if vignetting in (None, "auto", "dng_gain_map") and own is not None:
+        return own, f"dng gain map: {own.source}"
+    if vignetting == "dng_gain_map":
+        raise EstimatorError("this photo has no lens-shading gain map (no GainMap or "
+                             "FixVignetteRadial opcode); use --vignetting flat, lensfun or none")
+    if vignetting in (None, "none"):
         return None, "none"
+    if own is not None and not ignore_gain_map:
+        raise EstimatorError(f"this DNG carries its own lens-shading correction ({own.source}); "
+                             f"--vignetting {vignetting} as well would correct the shading twice: "
+                             "drop --vignetting (the file's map is used), or add "
+                             "--ignore-gain-map to use the other correction instead")
     from .lens.vignetting import flat_gain_map, lensfun_profile  # optional feature, as geometry
     if vignetting == "flat":
         f = load_linear(flat, image.mode if image.mode != "linear" else None)

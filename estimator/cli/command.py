@@ -157,10 +157,11 @@ def _measure_options(m):
                    "matrix; default), green, red, blue, or channels (v0.1's inverse-variance "
                    "channel mix, for comparison)")
     m.add_argument("--mode", **choice(RAW_MODES), help="RAW decode mode (default mosaic)")
-    m.add_argument("--vignetting", default="none", **choice(VIGNETTING),
+    m.add_argument("--vignetting", default=None, **choice(VIGNETTING),
                    help="vignetting correction: flat (a flat frame, --flat), lensfun (the "
-                   "lens's profile from the photo's EXIF), auto (the profile when lensfun "
-                   "knows the lens), none (default; the gradient check stays on)")
+                   "lens's EXIF profile), auto (the DNG's gain map, else lensfun's), "
+                   "dng_gain_map (default when the DNG has one), none (default otherwise)")
+    m.add_argument("--ignore-gain-map", action="store_true", help="flat/lensfun replace it")
     m.add_argument("--flat", metavar="FLAT", help="flat-field frame for --vignetting flat: same "
                    "camera, lens, focal length and aperture, a uniformly lit diffuser")
     g = m.add_mutually_exclusive_group()
@@ -477,7 +478,8 @@ def cmd_measure(args, out):
                         luminance_ratio=args.luminance_ratio,
                         luminance_ratio_ci=args.luminance_ratio_ci, scene=scene_inputs(args),
                         assume_linear=args.assume_linear, assume_srgb=args.assume_srgb,
-                        vignetting=args.vignetting, flat=args.flat, penumbra=_penumbra_args(args))
+                        vignetting=args.vignetting, flat=args.flat, penumbra=_penumbra_args(args),
+                        ignore_gain_map=args.ignore_gain_map)
     _finish_measurement(res, args, out)
     return 0
 

@@ -29,6 +29,7 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import DecodeError
+from .corrections import Corrections
 
 __all__ = ["Linearity", "Metadata", "LinearImage", "tile_pattern"]
 
@@ -157,8 +158,13 @@ class LinearImage:
     preview_block: int = 8
     #: one code value of integer source data (1/255 for 8 bits), in normalised units
     value_step: float | None = None
-    #: vignetting gain divided out of every value read (estimator.lens.vignetting), or None
+    #: per-pixel correction of every value read, or None: a vignetting gain divided out
+    #: (estimator.lens.vignetting), or an object with ``apply`` (estimator.io.dng.Corrections)
     gain: object = field(default=None, repr=False)
+    #: a DNG's own lens-shading gain (estimator.io.dng_opcodes.DngGain), not applied until
+    #: the pipeline asks (``with_gain``); and every opcode of the file, named
+    dng_gain: object = field(default=None, repr=False)
+    dng_opcodes: tuple = ()
 
     # ---------------------------------------------------------- constructors
     @classmethod
@@ -222,6 +228,11 @@ class LinearImage:
         """Shape of :attr:`data` (rows, columns)."""
         src = self._counts if self._counts is not None else self._values
         return src.shape
+
+    @property
+    def black_tile(self):
+        """(n, n) float32 black level of each CFA cell (LibRaw's), or None. [DN]"""
+        return self._black_tile
 
     @property
     def counts(self):
@@ -330,7 +341,9 @@ class LinearImage:
         chans = None
         if self.cfa_pattern is not None:
             chans = tile_pattern(self.cfa_pattern, vals.shape, y0, x0)
-        if self.gain is not None:
+        if self.gain is not None and hasattr(self.gain, "apply"):
+            vals = self.gain.apply(vals, y0, y1, x0, x1)
+        elif self.gain is not None:
             vals = (vals / self.gain.window(y0, y1, x0, x1)).astype(np.float32)
         return vals, sat, chans
 
@@ -344,8 +357,11 @@ class LinearImage:
                 and tile % 2 == 0 and self.gain is None)
 
     def with_gain(self, gain):
-        """The same image with a vignetting gain (``gain.window(y0, y1, x0, x1)``) divided out."""
-        return dataclasses.replace(self, gain=gain)
+        """The same image with a vignetting gain (``gain.window(y0, y1, x0, x1)``) divided out,
+        after any correction it has already."""
+        if self.gain is not None and gain is not None:
+            gain = Corrections([self.gain, gain])
+        return dataclasses.replace(self, gain=gain if gain is not None else self.gain)
 
     def raw_tile_sums(self, y0, y1, x0, x1, tile):
         """Per-channel sums and counts of unclipped pixels by tile, straight from raw counts.

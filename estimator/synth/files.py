@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputValueError
 from ..io.atomic import atomic_set
 from ..io.exif import write_metadata
+from .dng_variants import check_variant, variant_dng_args
 
 __all__ = ["dng_bytes", "write_oiio", "write_scene", "sidecar_path", "srgb_encode",
            "display_encode", "grey_world_matrix", "OUTPUT_EXTENSIONS"]
@@ -60,11 +61,23 @@ def display_encode(rgb, camera, contrast=1.6):
 
 
 # ----------------------------------------------------------------- writing
-def dng_bytes(counts, camera, capture_time="2026:06:21 12:00:00", xyz_to_camera=None):
-    """An uncompressed 16-bit CFA DNG of raw `counts` with the camera's levels and matrix.
+def dng_bytes(counts, camera, capture_time="2026:06:21 12:00:00", xyz_to_camera=None, *,
+              opcode_lists=None, linearization_table=None, black_delta=None, active_area=None,
+              linear_raw=False):
+    """An uncompressed 16-bit DNG of raw `counts` with the camera's levels and matrix.
 
     `xyz_to_camera` is written as ColorMatrix1 (CalibrationIlluminant1 D65);
-    default: :func:`grey_world_matrix`.
+    default: :func:`grey_world_matrix`. The variants phones, drones and
+    converters write (every one round-tripped through rawpy in tests/test_dng_*.py):
+
+    - `opcode_lists`: {1, 2, 3: bytes} as OpcodeList1/2/3
+      (:func:`estimator.io.dng_opcodes.encode_opcode_list`);
+    - `linearization_table`: LinearizationTable (counts are then the stored codes);
+    - `black_delta`: (per-column, per-row) offsets [DN] as BlackLevelDeltaH/V
+      (SRATIONAL over 1000: give multiples of 0.001);
+    - `active_area`: (top, left, bottom, right) ActiveArea of the stored `counts`;
+    - `linear_raw`: (H, W, 3) counts as a LinearRaw (demosaiced) DNG, black level
+      per sample (the camera's mean black).
     """
     # lazy: only DNG writing needs pidng
     from pidng.core import RAW2DNG, DNGTags, Tag
@@ -77,21 +90,27 @@ def dng_bytes(counts, camera, capture_time="2026:06:21 12:00:00", xyz_to_camera=
     )
     from pidng.dng import Type
 
-    h, w = counts.shape
+    h, w = counts.shape[:2]
     t = DNGTags()
     t.set(Tag.ImageWidth, w)
     t.set(Tag.ImageLength, h)
     t.set(Tag.TileWidth, w)
     t.set(Tag.TileLength, h)
     t.set(Tag.Orientation, Orientation.Horizontal)
-    t.set(Tag.PhotometricInterpretation, PhotometricInterpretation.Color_Filter_Array)
-    t.set(Tag.SamplesPerPixel, 1)
     # 16-bit samples: pidng's 14-bit packing is broken (docs/raw_decoding.md)
-    t.set(Tag.BitsPerSample, 16)
-    t.set(Tag.CFARepeatPatternDim, [2, 2])
-    t.set(Tag.CFAPattern, _DNG_CFA[camera.cfa])
-    t.set(Tag.BlackLevelRepeatDim, [2, 2])
-    t.set(Tag.BlackLevel, [int(v) for v in camera.black_tile().ravel()])
+    if linear_raw:
+        t.set(Tag.PhotometricInterpretation, 34892)  # LinearRaw
+        t.set(Tag.SamplesPerPixel, 3)
+        t.set(Tag.BitsPerSample, [16, 16, 16])
+        t.set(Tag.BlackLevel, [int(round(float(camera.black_tile().mean())))] * 3)
+    else:
+        t.set(Tag.PhotometricInterpretation, PhotometricInterpretation.Color_Filter_Array)
+        t.set(Tag.SamplesPerPixel, 1)
+        t.set(Tag.BitsPerSample, 16)
+        t.set(Tag.CFARepeatPatternDim, [2, 2])
+        t.set(Tag.CFAPattern, _DNG_CFA[camera.cfa])
+        t.set(Tag.BlackLevelRepeatDim, [2, 2])
+        t.set(Tag.BlackLevel, [int(v) for v in camera.black_tile().ravel()])
     t.set(Tag.WhiteLevel, int(camera.white_level))
     m = grey_world_matrix(camera) if xyz_to_camera is None else xyz_to_camera
     t.set(Tag.ColorMatrix1, _srational(m))
@@ -108,6 +127,15 @@ def dng_bytes(counts, camera, capture_time="2026:06:21 12:00:00", xyz_to_camera=
     t.set(Tag.FNumber, [[8, 1]])
     t.set(Tag.DateTimeOriginal, capture_time)
     t.set((34855, Type.Short), 100)  # ISOSpeedRatings, not in pidng's tag table
+    for k, data in sorted((opcode_lists or {}).items()):
+        t.set(({1: 51008, 2: 51009, 3: 51022}[k], Type.Undefined), list(bytes(data)))
+    if linearization_table is not None:
+        t.set(Tag.LinearizationTable, [int(v) for v in linearization_table])
+    if black_delta is not None:
+        for tag, d in ((50715, black_delta[0]), (50716, black_delta[1])):
+            t.set((tag, Type.Srational), [[int(round(float(v) * 1000)), 1000] for v in d])
+    if active_area is not None:
+        t.set(Tag.ActiveArea, [int(v) for v in active_area])
     writer = RAW2DNG()
     writer.options(t, path="", compress=False)  # lossless JPEG has crashed (docs/raw_decoding.md)
     return bytes(writer.convert(np.ascontiguousarray(counts, dtype=np.uint16)))
@@ -140,7 +168,7 @@ def sidecar_path(image_path):
     return os.path.splitext(os.fspath(image_path))[0] + ".json"
 
 
-def write_scene(scene, path, *, force=False, command=None, exif=None, flat=None):
+def write_scene(scene, path, *, force=False, command=None, exif=None, flat=None, dng=None):
     """Write a scene as an image file plus its JSON truth sidecar (``<stem>.json``).
 
     The extension picks the file: ``.dng`` holds the raw mosaic (noise,
@@ -152,7 +180,8 @@ def write_scene(scene, path, *, force=False, command=None, exif=None, flat=None)
     `exif` (field -> value, see :func:`estimator.io.exif.write_metadata`: GPS, time,
     offset, camera, lens) is written into a DNG; a scene with a lens profile gets its
     lens tags. `flat` = (path, counts) also writes a flat-field frame DNG (e.g.
-    :func:`estimator.synth.scenes.flat_frame`), in the same set.
+    :func:`estimator.synth.scenes.flat_frame`), in the same set. `dng` (a
+    :class:`estimator.synth.dng_variants.DngVariant`) writes a phone/drone/converter DNG.
 
     Returns
     -------
@@ -166,6 +195,9 @@ def write_scene(scene, path, *, force=False, command=None, exif=None, flat=None)
     side = sidecar_path(path)
     doc = scene.sidecar(os.path.basename(path), command)
     doc["encoding"] = ("display-sRGB-8bit" if ext in (".jpg", ".jpeg", ".png") else "linear")
+    if dng is not None:
+        check_variant(dng, ext)
+        doc["dng"] = dng.describe()
     # the image and its truth appear together or not at all (a full disk, Ctrl-C, a rival run)
     exif = dict(exif or {})
     if scene.spec.lens is not None:
@@ -183,8 +215,11 @@ def write_scene(scene, path, *, force=False, command=None, exif=None, flat=None)
             if exif:
                 write_metadata(tmps[2], exif)
         if ext == ".dng":
+            counts, kw = scene.counts, {}
+            if dng is not None:
+                counts, kw = variant_dng_args(scene, dng)
             with open(tmp_img, "wb") as f:
-                f.write(dng_bytes(scene.counts, scene.camera, xyz_to_camera=scene.xyz_to_camera))
+                f.write(dng_bytes(counts, scene.camera, xyz_to_camera=scene.xyz_to_camera, **kw))
             if exif:
                 write_metadata(tmp_img, exif)
         elif ext in (".exr", ".tif", ".tiff"):
