@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass, field, replace
 
 from .colour.bands import BANDS
-from .constants import TEXTBOOK_LUMINANCE_RATIO
+from .constants import RAW_EXTENSIONS, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError, RegionError
 from .io.decode import exiv2_metadata, load_linear
 from .measure import estimators
@@ -260,7 +260,11 @@ def vignetting_gain(image, vignetting, flat=None, ignore_gain_map=False):
                              "--ignore-gain-map to use the other correction instead")
     from .lens.vignetting import flat_gain_map, lensfun_profile  # optional feature, as geometry
     if vignetting == "flat":
-        f = load_linear(flat, image.mode if image.mode != "linear" else None)
+        mode = image.mode if image.mode != "linear" else None
+        if mode and os.path.splitext(os.fspath(flat))[1].lower() not in RAW_EXTENSIONS:
+            raise EstimatorError(f"{flat}: the flat frame must be a camera RAW or DNG as the photo "
+                                 f"is ({mode} mode), not an image already demosaiced")
+        f = load_linear(flat, mode)
         vals, sat, _ = f.window(0, f.shape[0], 0, f.shape[1])
         name = os.path.basename(os.fspath(flat))
         gain = flat_gain_map(vals, f.cfa_pattern, saturated=sat, expected_shape=image.shape,

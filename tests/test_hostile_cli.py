@@ -245,3 +245,13 @@ def test_demo_report_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
     refused(code, out, err, "no space left")
     assert listing(tmp_path) == []
 
+
+
+# ------------------------------------------- 22: a demosaiced flat frame for a RAW photo
+def test_exr_flat_for_a_raw_photo_does_not_say_omit_mode(tmp_path, good, capsys):
+    scene = synth.render_scene(synth.SceneSpec(width=96, height=64), synth.CameraSpec())
+    synth.write_scene(scene, str(tmp_path / "flat.exr"))
+    code, out, err = run(["measure", good / "ok.dng", "--regions", good / "ok.json",
+                          "--vignetting", "flat", "--flat", tmp_path / "flat.exr"], capsys)
+    refused(code, out, err, "the flat frame must be a camera RAW or DNG")
+    assert "--mode" not in err
