@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from estimator.batch.results import COLUMNS, P_CONSISTENT, blank_row, combine, normalize, read_results
+from estimator.batch.results import COLUMNS, blank_row, normalize, read_results
+from estimator.batch.summary import P_CONSISTENT, combine
 from estimator.batch.run import BatchOptions, find_photos, measure_many, measure_row, run_batch
 from estimator.cli.command import main
 from estimator.synth import scenes as synth
@@ -137,8 +138,9 @@ def test_bad_photos_are_error_rows_with_measures_message_and_exit_1(good, tmp_pa
                           ("view.jpg", "view.json")):
         assert rows[name]["status"] == "error" and rows[name]["ratio"] is None
         assert main(["measure", str(folder / name), "--regions", str(folder / regions)]) == 2
-        said = capsys.readouterr().err.strip()
-        assert said == f"sunangle measure: error: {rows[name]['error']}"
+        said = capsys.readouterr().err.strip().removeprefix("sunangle measure: error: ")
+        photo = str(folder / name)  # the row names the photo, with measure's message
+        assert rows[name]["error"] in (said, f"{photo}: {said}") and photo in rows[name]["error"]
     assert "truncated or corrupt" in rows["corrupt.dng"]["error"]
     assert "no regions file nosidecar.json" in rows["nosidecar.dng"]["error"]
     assert "display encoded" in rows["view.jpg"]["error"]
@@ -268,38 +270,44 @@ def test_resume_retries_errors_and_redoes_changed_photos(good, tmp_path):
     assert main(["batch", str(folder), "-o", str(out), "--resume", "--method", "median"]) == 2
 
 
-def _fifo_folder(good, tmp_path):
-    """Good photos whose p03 sidecar is a named pipe: the batch waits there until told."""
-    folder = _copy(good, tmp_path / "photos")
-    side = (folder / "p03.json").read_bytes()
-    (folder / "p03.json").unlink()
-    os.mkfifo(folder / "p03.json")
-    return folder, side
+HOLD = str(Path(__file__).with_name("batch_hold.py"))
 
 
-@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+def held_batch(args, hold, name="p03.dng"):
+    """`sunangle batch ARGS` in a process where photo `name` waits while `hold` exists."""
+    Path(hold).write_text("held")
+    cmd = [sys.executable, HOLD, str(hold), name, "batch"] + [str(a) for a in args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_rows(out, n, timeout=30):
+    """Wait until RESULTS holds n rows (the header not counted)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if out.exists() and out.read_text().count("\n") >= 1 + n:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"{out}: fewer than {n} rows after {timeout} s")
+
+
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_ctrl_c_mid_batch_then_resume_equals_an_uninterrupted_run(good, tmp_path, workers):
-    folder, side = _fifo_folder(good, tmp_path)
+    folder = _copy(good, tmp_path / "photos")
     out = tmp_path / "r.csv"
-    cmd = [sys.executable, "-m", "estimator", "batch", str(folder), "-o", str(out),
-           "--workers", workers]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:  # p00..p02 written, p03 waits on its sidecar
-        if out.exists() and out.read_text().count("\n") >= 1 + 3:
-            break
-        time.sleep(0.02)
+    args = [folder, "-o", out, "--workers", workers]
+    proc = held_batch(args, tmp_path / "hold")
+    wait_for_rows(out, 3)  # p00..p02 written, p03 held
     time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err  # one line, naming RESULTS and --resume
+    assert str(out) in err and "--resume" in err
     before = read_results(out)
     assert 3 <= len(before) < N_GOOD and all(r["status"] == "ok" for r in before)
-    (folder / "p03.json").unlink()
-    (folder / "p03.json").write_bytes(side)
-    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=60)
+    done = subprocess.run([sys.executable, "-m", "estimator", "batch"] + [str(a) for a in args]
+                          + ["--resume"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     ref = tmp_path / "ref.csv"
     run_batch([folder], ref, workers=1)
@@ -353,7 +361,7 @@ def test_photos_that_disagree_are_said_to_and_the_error_grows():
 
 
 def test_the_combined_path_imports_no_scipy_stats():
-    code = ("import sys; from estimator.batch import run as batch; from estimator.batch.results import combine;"
+    code = ("import sys; from estimator.batch import run as batch; from estimator.batch.summary import combine;"
             "assert 'scipy.stats' not in sys.modules, 'scipy.stats imported'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
@@ -371,13 +379,17 @@ def test_report_figure_and_json_summary(good, tmp_path, capsys):
     assert main(["batch", str(good), "-o", str(out), "--report", str(fig), "--resume"]) == 0
 
 
-@pytest.mark.parametrize("cores, photos, want", [(1, 9, 1), (2, 9, 2), (8, 9, 8), (8, 3, 3)])
-def test_default_workers_one_per_core_at_most_one_per_photo(monkeypatch, cores, photos, want):
+@pytest.mark.parametrize("cores, photos, want", [(1, 9, 1), (2, 9, 1), (8, 9, 4), (64, 99, 32),
+                                                (8, 3, 3), (2, 1, 1)])
+def test_default_is_worker_processes_one_per_two_cores(monkeypatch, cores, photos, want):
     from estimator.batch import run as batch
     monkeypatch.setattr(batch.os, "sched_getaffinity", lambda pid: set(range(cores)),
                         raising=False)
-    assert batch._worker_count(None, photos) == want
-    assert batch._worker_count(1, photos) == 1  # asked for: as asked
+    monkeypatch.setattr(batch, "_memory_workers", lambda: None)
+    assert batch.plan_workers(None, photos) == (want, False, "")  # processes, never in here
+    assert batch.plan_workers(1, photos) == (1, True, "")  # asked for: this process
+    monkeypatch.setattr(batch, "_memory_workers", lambda: 3)  # what the free memory holds
+    assert batch.plan_workers(None, photos)[0] == min(want, 3)
 
 
 def _crashes_while_p03_unpacks(path, options):

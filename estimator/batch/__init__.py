@@ -5,5 +5,6 @@ from .._lazy import attach
 
 __getattr__, __dir__, __all__ = attach(__name__, {
     "run": ["measure_many", "run_batch", "BatchOptions", "find_photos"],
-    "results": ["read_results", "combine", "Combined", "BatchSummary"],
+    "results": ["read_results"],
+    "summary": ["combine", "Combined", "BatchSummary"],
 })

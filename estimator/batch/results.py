@@ -18,27 +18,20 @@ number is empty/null, a missing text is the empty string).
 - A finished run rewrites RESULTS sorted by path (atomically), so the file
   does not depend on the order the workers finished in, nor on interruptions.
 
-The combined estimate (:func:`combine`) is the inverse-variance weighted mean of
-ln(solid angle) over the ``ok`` rows without flags (``imprecise`` does not
-exclude a row: the weights already count a wide interval), weighted by each
-photo's statistical variance, with a chi-square test of their consistency; the
-systematic part of the intervals (the luminance band's, K's interval), common to
-the photos of one camera, is added once to the combined interval.
+The combined estimate and the summary are :mod:`estimator.batch.summary`'s.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
-import datetime as dt
+import errno
 import importlib
 import io
 import json
 import math
 import os
-import statistics
 import tempfile
-from dataclasses import dataclass
 
 try:
     import fcntl
@@ -47,17 +40,19 @@ except ImportError:  # not POSIX: RESULTS is then not locked against a second ru
 
 from ..errors import EstimatorError, OutputExistsError
 from ..io.atomic import check_output
-from ..stats.distributions import chi2_sf, normal_ppf
 
-__all__ = ["BatchSummary", "COLUMNS", "RESULT_FORMATS", "Combined", "ResultsFile", "blank_row", "combine",
-           "read_results", "result_row", "optional_module", "series_axis", "sort_rows",
-           "P_CONSISTENT"]
+__all__ = [
+    "COLUMNS",
+    "RESULT_FORMATS",
+    "ResultsFile",
+    "blank_row",
+    "optional_module",
+    "read_results",
+    "result_row",
+    "sort_rows",
+]
 
 RESULT_FORMATS = (".csv", ".jsonl", ".parquet")
-#: Below this chi-square p-value the photos disagree beyond their intervals.
-P_CONSISTENT = 0.01
-#: Flags that do not keep a row out of the combined estimate.
-COMBINE_IGNORES = frozenset({"imprecise"})
 
 _S, _I, _F, _B = str, int, float, bool
 #: (name, type) of every column, in file order.
@@ -126,6 +121,17 @@ def _coerce(kind, v):
     return int(v)
 
 
+def _finite(v):
+    """A finite float, or None (a sidecar's truth may hold anything: text, a 400-digit int)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        v = float(v)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
+
 def normalize(row):
     """A row with every column, in column order and type (see the module docstring)."""
     return {n: _coerce(t, row.get(n)) for n, t in COLUMNS}
@@ -147,7 +153,8 @@ def result_row(res):
     row["flags"] = ";".join(dict.fromkeys(d["flags"]))
     row["sun_incidence_source"] = res.estimate.model.incidence_source
     truth = d.get("truth") or {}
-    row["truth_ratio"], row["truth_solid_angle_sr"] = truth.get("ratio"), truth.get("solid_angle_sr")
+    row["truth_ratio"], row["truth_solid_angle_sr"] = (_finite(truth.get(k))
+                                                       for k in ("ratio", "solid_angle_sr"))
     row.update(path=os.path.abspath(d["file"]), status="ok", error="")
     return normalize(row)
 
@@ -185,6 +192,17 @@ def _complete_text(data, path):
         raise EstimatorError(f"{path}: is not a results file (not UTF-8 text)") from None
 
 
+def _csv_records(text):
+    """csv.reader's records without its 128 kB field limit (a long error message, a path):
+    the limit is the module's global, so it is raised for this read only."""
+    old = csv.field_size_limit()
+    csv.field_size_limit(max(old, len(text) + 1))
+    try:
+        return list(csv.reader(io.StringIO(text, newline="")))
+    finally:
+        csv.field_size_limit(old)
+
+
 def _parse_stream(text, fmt, path):
     """Rows of CSV or JSON-lines text written by this module."""
     def bad(i, why):
@@ -193,7 +211,7 @@ def _parse_stream(text, fmt, path):
 
     rows = []
     if fmt == "csv":
-        records = list(csv.reader(io.StringIO(text, newline="")))
+        records = _csv_records(text)
         if records and tuple(records[0]) != NAMES:
             raise bad(1, "other columns: written by another version?")
         for i, rec in enumerate(records[1:], 2):
@@ -264,23 +282,72 @@ def _fsync_folder(folder):
         os.close(fd)
 
 
-def _replace(path, write):
-    """Write a file through `write(binary file)` and put it at `path` atomically, durably."""
+def _replace(path, write, keep=False):
+    """Write a file through `write(binary file)` and put it at `path` atomically, durably.
+
+    keep: return the new file open and locked (taken before it is placed, so no other
+    run can lock the file at `path` in between); else None.
+    """
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    f = os.fdopen(fd, "r+b")
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        if keep:
+            _lock(f, path)
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o666 & ~mask)
         os.replace(tmp, path)
+    except BaseException:
+        f.close()
+        raise
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     _fsync_folder(folder)
+    if not keep:
+        f.close()
+        return None
+    return f
+
+
+def _lock(fh, path):
+    if fcntl is None:
+        return
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise OutputExistsError(f"{path}: another sunangle batch is writing it; wait for it "
+                                "to end or choose another file") from None
+
+
+def _open_locked(path, create):
+    """`path` opened for appending and locked, or OutputExistsError: the file at `path`
+    once the lock is held (another run may have replaced or removed it meanwhile)."""
+    flags = os.O_RDWR | os.O_APPEND | (os.O_CREAT | os.O_EXCL if create else 0)
+    fh = os.fdopen(os.open(path, flags, 0o666), "r+b", buffering=0)
+    _lock(fh, path)
+    try:
+        same = os.path.samestat(os.fstat(fh.fileno()), os.stat(path))
+    except FileNotFoundError:
+        same = False
+    if not same:
+        fh.close()
+        raise OutputExistsError(f"{path}: was replaced while this run opened it (another "
+                                "sunangle batch?); wait for it to end or choose another file")
+    return fh
+
+
+def _why(exc):
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "no space left on the device"
+    if exc.errno == errno.EFBIG:
+        return "the file-size limit is reached"
+    return exc.strerror or str(exc)
 
 
 # ------------------------------------------------------------------ RESULTS
@@ -323,14 +390,14 @@ class ResultsFile:
 
     def __exit__(self, kind, exc, tb):
         if kind is not None and self._created and not self.rows:
-            self._close()  # failed before the first photo: leave nothing behind
-            with contextlib.suppress(OSError):
+            with contextlib.suppress(OSError):  # failed before the first photo: nothing left
                 os.unlink(self.journal)
+            self._close()
             return
         if self.parquet and self._running and not self._finished:
             try:  # interrupted: the rows so far become the Parquet file
-                self._close()
                 self._write_parquet(sort_rows(self.rows))
+                os.unlink(self.journal)
             except Exception:  # noqa: BLE001 - the journal still holds every row
                 pass
         self._close()
@@ -341,38 +408,72 @@ class ResultsFile:
             self._fh = None
 
     def _open_stream(self, create):
-        flags = os.O_RDWR | os.O_APPEND | (os.O_CREAT | os.O_EXCL if create else 0)
         try:
-            fd = os.open(self.journal, flags, 0o666)
+            self._fh = _open_locked(self.journal, create)
         except FileExistsError:
             raise OutputExistsError(f"{self.journal}: was created meanwhile (another run?); "
                                     "pass --resume or --force") from None
-        fh = os.fdopen(fd, "r+b", buffering=0)
-        if fcntl is not None:
-            try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                fh.close()
-                raise OutputExistsError(f"{self.journal}: another sunangle batch is writing "
-                                        "it; wait for it to end or choose another file") from None
-        self._fh = fh
         if create:
             _fsync_folder(os.path.dirname(os.path.abspath(self.journal)))
+            self._start_stream()
+
+    def _start_stream(self):
+        """An empty stream: the CSV header (a failure leaves no file behind)."""
+        try:
             if self.fmt == "csv":
                 self._write(",".join(NAMES) + "\n")
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.unlink(self.journal)
+            self._close()
+            raise EstimatorError(f"{self.journal}: cannot write it ({_why(exc)}); nothing "
+                                 "was written") from None
+
+    def _open_over(self):
+        """--force: the file there, locked first (a run writing it keeps it), then emptied."""
+        for p in (self.path, self.journal):
+            if os.path.islink(p):  # the link is replaced, not the file it points to
+                os.unlink(p)
+        for _ in range(3):  # created or removed by another run between two tries
+            try:
+                self._fh = _open_locked(self.journal, create=False)
+            except FileNotFoundError:
+                with contextlib.suppress(FileExistsError):
+                    self._fh = _open_locked(self.journal, create=True)
+            if self._fh is not None:
+                break
+        else:
+            raise OutputExistsError(f"{self.journal}: another run keeps creating and removing "
+                                    "it; wait for it to end or choose another file")
+        os.ftruncate(self._fh.fileno(), 0)
+        if self.parquet and os.path.lexists(self.path):
+            os.unlink(self.path)
+        self._start_stream()
 
     def _write(self, text):
-        self._fh.write(text.encode("utf-8"))
-        os.fsync(self._fh.fileno())
+        """Append `text` whole and fsync it; on a failure the file is cut back to before it
+        (a full disk or a size limit leaves no row cut mid-field), and OSError propagates."""
+        fd = self._fh.fileno()
+        end = os.lseek(fd, 0, os.SEEK_END)
+        try:
+            view = memoryview(text.encode("utf-8"))
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        except OSError:
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, end)
+                os.fsync(fd)
+            raise
 
     # ---- the run
     def start(self, photos, options):
         """Open RESULTS for this run; return the rows kept from an earlier run."""
         if not self.resume:
-            for p in (self.path, self.journal) if self.force else ():
-                if os.path.lexists(p):
-                    os.unlink(p)
-            self._open_stream(create=True)
+            if self.force:
+                self._open_over()
+            else:
+                self._open_stream(create=True)
             self._running = self._created = True
             return []
         old, cut = self._read_for_resume()
@@ -389,11 +490,9 @@ class ResultsFile:
         self._done = {r["path"] for r in kept if r["path"] in keys}
         self.rows = list(kept)
         if cut or len(kept) != len(old) or self.parquet:
-            self._close()  # the next run's rows go after the kept ones only
-            journal_rows = kept if not self.parquet else []
-            if self.parquet:
+            if self.parquet:  # the next run's rows go after the kept ones only
                 self._write_parquet(kept)
-            self._rewrite_stream(journal_rows)
+            self._rewrite_stream(kept if not self.parquet else [])
         self._running = True
         return kept
 
@@ -411,10 +510,14 @@ class ResultsFile:
         return sort_rows(rows), cut or len(rows) != len(sort_rows(rows))
 
     def _rewrite_stream(self, rows):
+        """The stream replaced by `rows`, atomically; the new file is locked before it is
+        placed and the old one unlocked after, so no other run can slip in between."""
         head = ",".join(NAMES) + "\n" if self.fmt == "csv" else ""
         line = _csv_line if self.fmt == "csv" else _json_line
-        _replace(self.journal, lambda f: f.write((head + "".join(map(line, rows))).encode()))
-        self._open_stream(create=False)
+        fh = _replace(self.journal, lambda f: f.write((head + "".join(map(line, rows))).encode()),
+                      keep=True)
+        self._close()
+        self._fh = fh
 
     def is_done(self, path):
         """True when a kept row covers this photo (same path, size and mtime, status ok)."""
@@ -423,16 +526,31 @@ class ResultsFile:
     def append(self, row):
         """Write one finished photo's row, durably (flushed and fsync-ed)."""
         row = normalize(row)
-        self._write(_csv_line(row) if self.fmt == "csv" else _json_line(row))
+        try:
+            self._write(_csv_line(row) if self.fmt == "csv" else _json_line(row))
+        except OSError as exc:
+            n = len(self.rows)
+            state = (f"it holds the {n} rows before it, whole: free some space and run the "
+                     "same command with --resume" if n else
+                     "nothing was written: free some space and run again")
+            raise EstimatorError(f"{self.journal}: cannot write the row of {row['path']} "
+                                 f"({_why(exc)}); {state}") from None
         self.rows.append(row)
 
     def finish(self, rows):
         """The run is complete: RESULTS rewritten with `rows` (sorted), atomically."""
-        self._close()
-        if self.parquet:
-            self._write_parquet(rows)
-        else:
-            self._rewrite_stream(rows)
+        try:
+            if self.parquet:
+                self._write_parquet(rows)
+                os.unlink(self.journal)  # while it is locked: no other run has opened it
+            else:
+                self._rewrite_stream(rows)
+        except OSError as exc:
+            raise EstimatorError(
+                f"{self.path}: cannot write it sorted ({_why(exc)}); {self.journal} holds "
+                "every row, whole, in the order the photos finished: free some space and run "
+                "the same command with --resume") from None
+        finally:
             self._close()
         self._finished = True
 
@@ -441,8 +559,6 @@ class ResultsFile:
         pa = optional_module("pyarrow", "parquet")
         table = pa.Table.from_pylist(rows, schema=_parquet_schema())
         _replace(self.path, lambda f: pq.write_table(table, f))
-        if os.path.exists(self.journal) and self._fh is None:
-            os.unlink(self.journal)
 
 
 def _check_same_options(rows, options, path):
@@ -458,189 +574,3 @@ def _check_same_options(rows, options, path):
                                      f"this run asks for {want}; resume with the same options "
                                      "or pass --force to start over")
         return
-
-
-@dataclass(frozen=True)
-class BatchSummary:
-    """What a batch did: counts over every row of RESULTS, and the combined estimate."""
-
-    results: str
-    n_rows: int
-    n_ok: int
-    n_failed: int
-    n_flagged: int
-    n_measured: int
-    n_resumed: int
-    n_skipped_files: int
-    combined: object = None          # Combined or None
-    failures: tuple = ()             # (path, message) of the error rows
-    report: str | None = None
-
-    @property
-    def exit_code(self):
-        return 1 if self.n_failed else 0
-
-    def lines(self, max_failures=10):
-        """The summary as text: failures (one line each), then the counts and the estimate."""
-        out = [f"failed: {msg}" for _, msg in self.failures[:max_failures]]
-        if len(self.failures) > max_failures:
-            out.append(f"... and {len(self.failures) - max_failures} more error rows in "
-                       f"{self.results}")
-        done = (f"{self.n_measured} measured now, {self.n_resumed} already in the results"
-                if self.n_resumed else f"{self.n_measured} measured")
-        out.append(f"{self.results}: {self.n_rows} photos ({done}): {self.n_ok} ok "
-                   f"({self.n_flagged} flagged), {self.n_failed} failed"
-                   + (f"; {self.n_skipped_files} files of other types skipped"
-                      if self.n_skipped_files else ""))
-        out.append("combined: " + (self.combined.describe() if self.combined is not None
-                                   else "no ok photo without flags to combine"))
-        if self.report:
-            out.append(f"report: {self.report}")
-        return out
-
-    def to_dict(self):
-        d = {k: getattr(self, k) for k in ("results", "n_rows", "n_ok", "n_failed", "n_flagged",
-                                           "n_measured", "n_resumed", "n_skipped_files",
-                                           "report")}
-        d["failures"] = [{"path": p, "error": m} for p, m in self.failures]
-        d["combined"] = self.combined.to_dict() if self.combined is not None else None
-        return d
-
-
-# ------------------------------------------------------------------ combined estimate
-@dataclass(frozen=True)
-class Combined:
-    """The solid angle of the sun from a series of photos (see :func:`combine`).
-
-    Attributes
-    ----------
-    n : int
-        Photos combined.
-    solid_angle_sr : float
-        exp of the weighted mean of ln(solid angle). [sr]
-    solid_angle_ci_sr, solid_angle_ci_statistical_sr : (float, float)
-        Interval with the common systematic added, and without it. [sr]
-    confidence : float
-    chi2, p_value : float or None
-        Chi-square of the photos about the mean (statistical variances) and
-        its upper-tail probability with ``n - 1`` degrees of freedom.
-    scale : float
-        sqrt(chi2/df) when the photos disagree (p < P_CONSISTENT): the factor
-        applied to the statistical error; 1 otherwise.
-    excluded : dict
-        Rows left out, by reason: ``failed``, ``flagged``, ``no interval``.
-    paths : tuple of str
-        The photos combined.
-    """
-
-    n: int
-    solid_angle_sr: float
-    solid_angle_ci_sr: tuple
-    solid_angle_ci_statistical_sr: tuple
-    confidence: float
-    chi2: float | None
-    p_value: float | None
-    scale: float
-    excluded: dict
-    paths: tuple = ()
-
-    @property
-    def df(self):
-        return self.n - 1
-
-    @property
-    def consistent(self):
-        return self.p_value is None or self.p_value >= P_CONSISTENT
-
-    def describe(self):
-        lo, hi = self.solid_angle_ci_sr
-        text = (f"{self.solid_angle_sr:.4g} sr [{lo:.4g}, {hi:.4g}] "
-                f"({100 * self.confidence:.0f}%) from {self.n} photo{'s' * (self.n != 1)}")
-        if self.p_value is None:
-            text += "; one photo: no consistency test"
-        elif self.consistent:
-            text += (f"; chi2 {self.chi2:.3g} on {self.df} df, p = {self.p_value:.2g}: "
-                     "consistent within their intervals")
-        else:
-            text += (f"; the photos disagree beyond their intervals (chi2 {self.chi2:.3g} on "
-                     f"{self.df} df, p = {self.p_value:.2g}): the error is scaled by "
-                     f"{self.scale:.3g}")
-        left = ", ".join(f"{v} {k}" for k, v in self.excluded.items() if v)
-        return text + (f"; left out: {left}" if left else "")
-
-    def to_dict(self):
-        return {"n": self.n, "solid_angle_sr": self.solid_angle_sr,
-                "solid_angle_ci_sr": list(self.solid_angle_ci_sr),
-                "solid_angle_ci_statistical_sr": list(self.solid_angle_ci_statistical_sr),
-                "confidence": self.confidence, "chi2": self.chi2, "df": self.df,
-                "p_value": self.p_value, "consistent": self.consistent, "scale": self.scale,
-                "excluded": dict(self.excluded), "summary": self.describe()}
-
-
-def _log_errors(r, z):
-    """(ln solid angle, statistical SE, total SE) of an ok row, or None."""
-    om, lo, hi = r["solid_angle_sr"], r["solid_angle_ci_sr_lo"], r["solid_angle_ci_sr_hi"]
-    se_ratio, ratio = r["log_ratio_se_statistical"], r["ratio"]
-    vl, vs = r["sky_view_lit"] or 1.0, r["sky_view_shadow"] or 1.0
-    if None in (om, lo, hi, se_ratio, ratio) or not (0 < lo <= om <= hi) or ratio * vs <= vl:
-        return None
-    # ln(Omega) = ln(r V_s - V_l) + const: d ln(Omega) / d ln(r) = r V_s / (r V_s - V_l)
-    se_stat = se_ratio * ratio * vs / (ratio * vs - vl)
-    if not se_stat > 0:
-        return None
-    return math.log(om), se_stat, (math.log(hi) - math.log(lo)) / (2 * z)
-
-
-def combine(rows):
-    """Combine the ok rows without flags into one solid angle (None when there is none)."""
-    excluded = {"failed": 0, "flagged": 0, "no interval": 0}
-    used, paths = [], []
-    conf = next((r["confidence"] for r in rows if r["confidence"]), 0.95)
-    z = normal_ppf(0.5 + conf / 2)
-    for r in rows:
-        if r["status"] != "ok":
-            excluded["failed"] += 1
-        elif set(filter(None, r["flags"].split(";"))) - COMBINE_IGNORES:
-            excluded["flagged"] += 1
-        elif (e := _log_errors(r, z)) is None:
-            excluded["no interval"] += 1
-        else:
-            used.append(e)
-            paths.append(r["path"])
-    if not used:
-        return None
-    w = [1 / se**2 for _, se, _ in used]
-    mean = sum(wi * x for wi, (x, _, _) in zip(w, used)) / sum(w)
-    se = math.sqrt(1 / sum(w))
-    chi2 = p = None
-    scale = 1.0
-    if len(used) > 1:
-        chi2 = sum(wi * (x - mean) ** 2 for wi, (x, _, _) in zip(w, used))
-        p = chi2_sf(chi2, len(used) - 1)
-        if p < P_CONSISTENT:
-            scale = max(1.0, math.sqrt(chi2 / (len(used) - 1)))
-    sys_var = statistics.median(max(0.0, tot**2 - s**2) for _, s, tot in used)
-    stat = scale * se
-    total = math.sqrt(stat**2 + sys_var)
-    return Combined(n=len(used), solid_angle_sr=math.exp(mean),
-                    solid_angle_ci_sr=(math.exp(mean - z * total), math.exp(mean + z * total)),
-                    solid_angle_ci_statistical_sr=(math.exp(mean - z * stat),
-                                                   math.exp(mean + z * stat)),
-                    confidence=conf, chi2=chi2, p_value=p, scale=scale, excluded=excluded,
-                    paths=tuple(paths))
-
-
-def series_axis(rows):
-    """(x, label) of the ok rows for the series figure: capture time when the photos
-    have different ones, else the sun's incidence when it varies, else None (photo order)."""
-    ok = [r for r in rows if r["status"] == "ok" and r["solid_angle_sr"] is not None]
-    try:
-        times = [dt.datetime.fromisoformat(r["capture_time"]) for r in ok]
-    except (TypeError, ValueError):
-        times = []
-    if len(set(times)) > 1:
-        return times, "capture time"
-    inc = [r["sun_incidence_deg"] for r in ok]
-    if None not in inc and len(set(inc)) > 1:
-        return inc, "sun incidence on the surface (the zenith angle on level ground) [deg]"
-    return None

@@ -22,6 +22,7 @@ import argparse
 import contextlib
 import glob
 import os
+import re
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -31,26 +32,28 @@ import numpy as np
 from ..constants import TEXTBOOK_LUMINANCE_RATIO
 from ..errors import BatchInputError, EstimatorError, RegionError
 from ..io import prefetch
-from ..io.atomic import strict_json
+from ..io.atomic import silence_stdout, strict_json
 from ..io.decode import OIIO_EXTENSIONS, RAW_EXTENSIONS
 from ..measure.regions import load_regions_file
 from ..pipeline import measure_photo
 from ..report import save_figure, series_figure
 from ..scene.model import SceneInputs
-from .results import (
-    BatchSummary,
-    ResultsFile,
-    blank_row,
-    combine,
-    optional_module,
-    result_row,
-    series_axis,
-    sort_rows,
-)
+from .cluster import check_scheduler, dask_client, run_dask
+from .results import ResultsFile, blank_row, optional_module, result_row, sort_rows
+from .summary import BatchSummary, combine, parse_flag_list, series_axis, why_not_combined
 from .workers import keep_freed_memory, run_local
 
-__all__ = ["BatchOptions", "BatchSummary", "PHOTO_EXTENSIONS", "find_photos", "measure_row",
-           "measure_many", "run_batch", "sidecar_for", "keep_freed_memory"]
+__all__ = [
+    "PHOTO_EXTENSIONS",
+    "BatchOptions",
+    "BatchSummary",
+    "find_photos",
+    "keep_freed_memory",
+    "measure_many",
+    "measure_row",
+    "run_batch",
+    "sidecar_for",
+]
 
 #: What a folder or pattern contributes: the extensions load_linear reads.
 PHOTO_EXTENSIONS = frozenset(RAW_EXTENSIONS | OIIO_EXTENSIONS)
@@ -65,7 +68,9 @@ def find_photos(inputs, exclude=()):
     Folders are searched recursively and patterns expanded (``**`` included);
     only files with an extension in :data:`PHOTO_EXTENSIONS` count, hidden files
     (a name starting with a dot) in folders are skipped, and so are the paths
-    in `exclude` (the results and report files).
+    in `exclude` (the results and report files). Each file counts once, however
+    many names reach it (symbolic links, a pattern through a link loop): under the
+    shortest of its names.
 
     Returns
     -------
@@ -78,7 +83,7 @@ def find_photos(inputs, exclude=()):
     BatchInputError
         An input that is neither a file, a folder nor a pattern that matches.
     """
-    skip = {os.path.abspath(os.fspath(p)) for p in exclude if p}
+    skip = {os.path.realpath(os.fspath(p)) for p in exclude if p}
     found, others = set(), set()
     for item in inputs:
         item = os.fspath(item)
@@ -96,16 +101,25 @@ def find_photos(inputs, exclude=()):
             raise BatchInputError(f"{item}: no such file or folder")
         for path in candidates:
             path = os.path.abspath(path)
-            if path in skip:
+            if os.path.realpath(path) in skip:
                 continue
             if os.path.splitext(path)[1].lower() in PHOTO_EXTENSIONS:
                 found.add(path)
             else:
                 others.add(path)
+    found = _once_each(found)
     stems = {os.path.splitext(p)[0] for p in found}
-    skipped = [p for p in others if not (p.lower().endswith(".json")
-                                         and os.path.splitext(p)[0] in stems)]
+    skipped = [p for p in _once_each(others) if not (p.lower().endswith(".json")
+                                                     and os.path.splitext(p)[0] in stems)]
     return sorted(found), len(skipped)
+
+
+def _once_each(paths):
+    """One name per file: the shortest (then first) of the names with one real path."""
+    best = {}
+    for p in sorted(paths, key=lambda q: (q.count(os.sep), len(q), q)):
+        best.setdefault(os.path.realpath(p), p)
+    return list(best.values())
 
 
 def _walk(folder):
@@ -207,7 +221,26 @@ def measure_row(path, options=None):
         message = f"{exc.filename or path}: {exc.strerror or exc}"
     except Exception as exc:  # noqa: BLE001 - a bug must not stop the batch; the row says so
         message = f"{path}: internal error: {type(exc).__name__}: {exc} (a bug: please report it)"
-    return {**blank_row(path, error=message), **key}
+    return {**blank_row(path, error=batch_message(path, message)), **key}
+
+
+#: measure's advice, and what batch (which takes no --lit/--shadow/--regions/--auto) says.
+_BATCH_ADVICE = ((re.compile(r"give --lit and --shadow(?: rectangles)?(?:, --regions FILE,? or "
+                             r"--auto)?"),
+                  "draw the regions in the photo's sidecar (sunangle pick) or give "
+                  "--regions-from FILE"),
+                 (re.compile(r"--regions FILE"), "--regions-from FILE"),
+                 (re.compile(r"(?<![\w-])--auto\b"), "--regions-from auto"))
+
+
+def batch_message(path, message):
+    """A photo's error as a batch row says it: naming the photo (once), with advice in
+    batch's options."""
+    for pattern, advice in _BATCH_ADVICE:
+        message = pattern.sub(advice, message)
+    if path not in message:
+        message = f"{path}: {message}"
+    return message
 
 
 # ------------------------------------------------------------------ many photos
@@ -226,7 +259,8 @@ def _measure_here(paths, options):
             prefetch.discard(path)
 
 
-def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=False):
+def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=False,
+                 photo_timeout=None, fork=False):
     """Yield one row per photo (see :func:`measure_row`) as the photos finish.
 
     Parameters
@@ -235,14 +269,22 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
         Photo files (use :func:`find_photos` for folders and patterns).
     options : BatchOptions, optional
     workers : int or None
-        1: measure in this process; N > 1: N worker processes started with
-        ``spawn`` (at most one per photo); None: one per core.
+        1: measure in this process; N > 1: N worker processes (at most one per
+        photo and per core); None: the default of :func:`plan_workers` (worker
+        processes: a decoder crash or hang costs one error row).
     scheduler : str or distributed.Client, optional
         Address of a Dask distributed scheduler (``tcp://host:port``), or a
         client of one; the photos are measured on its workers instead
         (``sunangle[dask]``).
     ordered : bool
         Yield in the order of `paths` rather than as the photos finish.
+    photo_timeout : float, optional
+        Worker processes only: a photo not measured within this many seconds
+        becomes an error row (default: from its size,
+        :func:`estimator.batch.workers.photo_limit_s`).
+    fork : bool
+        Fork the worker processes (faster to start) instead of ``spawn``: only from
+        a process that has not decoded a photo (the ``sunangle batch`` command).
 
     Examples
     --------
@@ -252,13 +294,13 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     """
     options = options or BatchOptions()
     paths = list(dict.fromkeys(os.path.abspath(os.fspath(p)) for p in paths))  # each once
-    workers = _worker_count(workers, len(paths))
+    n, in_process, _ = plan_workers(workers, len(paths))
     if scheduler is not None:
-        rows = _run_dask(paths, options, scheduler)
-    elif workers <= 1:
+        rows = run_dask(paths, options, scheduler, measure_row)
+    elif in_process:
         rows = _measure_here(paths, options)
     else:
-        rows = run_local(paths, options, workers, measure_row)
+        rows = run_local(paths, options, n, measure_row, limit=photo_timeout, fork=fork)
     with contextlib.closing(rows):
         if not ordered:
             yield from rows
@@ -271,65 +313,71 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
                 nxt += 1
 
 
-def _worker_count(workers, n_photos):
-    # default: one per core, even where one process would be as fast (two cores: it keeps
-    # both busy, docs/batch.md): a worker process is what makes a decoder crash one error row
-    if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:  # not Linux
-            workers = os.cpu_count() or 1
-    if workers < 1:
+#: Memory a worker may need with two 24 MP photos in flight (raw, values, tiles). [bytes]
+WORKER_MEMORY = 1 << 30
+
+
+def cores():
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _memory_workers():
+    """Workers the free memory holds (WORKER_MEMORY each), or None when unknown."""
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+    return max(1, free // WORKER_MEMORY)
+
+
+def plan_workers(workers, n_photos):
+    """(processes, in this process?, note) for a batch of `n_photos`.
+
+    Default (None): one worker process per two cores (each keeps two busy: it
+    unpacks the next photo while it measures one), at least one (a crash or a hang
+    costs one error row, not the batch), at most one per photo and what the free
+    memory holds. ``1``: this process. ``N``: N processes, capped at the photos and
+    the cores (more would only queue for them), with a note saying so.
+    """
+    if workers is not None and workers < 1:
         raise BatchInputError(f"--workers must be at least 1, got {workers}")
-    return max(1, min(int(workers), n_photos))
-
-
-def dask_client(address, timeout="10s"):
-    """A ``distributed.Client`` of the scheduler at `address` (BatchInputError if none)."""
-    distributed = optional_module("distributed", "dask")
-    try:
-        return distributed.Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise BatchInputError(f"cannot reach the Dask scheduler at {address} ({exc}); start "
-                              "one (dask scheduler, dask worker) or drop --scheduler") from None
-
-
-def _run_dask(paths, options, scheduler):
-    """Rows computed on a Dask distributed cluster, streamed back as they finish."""
-    distributed = optional_module("distributed", "dask")
-    own = isinstance(scheduler, str)
-    client = dask_client(scheduler) if own else scheduler
-    futures = {}
-    try:
-        with client.as_current():  # the futures find their client without a global default
-            batch = client.map(measure_row, paths, options=options, pure=False)
-            futures = dict(zip(batch, paths))
-            for fut in distributed.as_completed(batch):
-                try:
-                    row = fut.result()
-                except Exception as exc:  # noqa: BLE001 - the cluster lost it: an error row
-                    row = blank_row(futures[fut], error=f"{futures[fut]}: the Dask task failed "
-                                    f"({type(exc).__name__}: {exc})")
-                fut.release()
-                yield row
-    finally:
-        with contextlib.suppress(Exception):
-            client.cancel([f for f in futures if not f.done()])
-        if own:
-            client.close()
+    if workers == 1:
+        return 1, True, ""
+    n_photos, here = max(1, n_photos), cores()
+    if workers is None:
+        mem = _memory_workers()
+        return max(1, min(here // 2, n_photos, mem or n_photos)), False, ""
+    n = max(1, min(int(workers), n_photos, here))
+    note = ""
+    if n < workers:
+        why = (f"one per photo ({n_photos})" if n == n_photos else f"one per core ({here} here)")
+        note = (f"--workers {workers}: {n} worker process{'es' * (n != 1)} started, {why}; "
+                "more would only wait for them")
+    return n, False, note
 
 
 # ------------------------------------------------------------------ sunangle batch
 def check_batch_args(results, *, options, workers=None, scheduler=None, resume=False,
-                     force=False, report=None):
+                     force=False, report=None, photo_timeout=None):
     """Refuse contradicting or unusable batch options before any work (BatchInputError)."""
     if resume and force:
         raise BatchInputError("--resume continues RESULTS and --force starts it over; give one")
     if scheduler is not None and workers is not None:
         raise BatchInputError("--workers is for local processes; with --scheduler the Dask "
                               "cluster's workers measure the photos; drop one of them")
+    if photo_timeout is not None and (scheduler is not None or workers == 1):
+        where = "--scheduler's Dask workers" if scheduler is not None else "--workers 1"
+        raise BatchInputError(f"--photo-timeout needs local worker processes (a photo stuck in "
+                              f"the decoder cannot be stopped inside a process): {where} has "
+                              "none; drop one of them")
     if scheduler is not None:
         optional_module("distributed", "dask")
+        if isinstance(scheduler, str):
+            check_scheduler(scheduler)
     if options.regions not in REGION_SOURCES:
         load_regions_file(options.regions)  # one regions file for all: parsed once, now
     if report is not None and os.path.abspath(report) == os.path.abspath(results):
@@ -337,7 +385,8 @@ def check_batch_args(results, *, options, workers=None, scheduler=None, resume=F
 
 
 def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, resume=False,
-              force=False, report=None, progress=None):
+              force=False, report=None, progress=None, photo_timeout=None, combine_allowed=(),
+              fork_workers=False):
     """``sunangle batch``: measure the photos, write RESULTS row by row, then the figure.
 
     Parameters
@@ -347,8 +396,8 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
     results : str
         ``.csv``, ``.jsonl`` or ``.parquet`` (``sunangle[parquet]``).
     options : BatchOptions, optional
-    workers, scheduler
-        See :func:`measure_many` (default: one worker per core).
+    workers, scheduler, photo_timeout
+        See :func:`measure_many` (default: :func:`plan_workers`' worker processes).
     resume : bool
         Continue an existing RESULTS: photos with an ``ok`` row of the same
         path, size and mtime are skipped; error rows and rows of changed
@@ -361,6 +410,10 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
     progress : object, optional
         Called as ``progress.start(total)``, ``progress.update(row)`` for each
         new row and ``progress.close()``.
+    combine_allowed : iterable of str
+        Flags that do not keep a photo out of the combined estimate.
+    fork_workers : bool
+        Fork the workers (see :func:`measure_many`): for a process that never decoded.
 
     Returns
     -------
@@ -370,7 +423,7 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
     """
     options = options or BatchOptions()
     check_batch_args(results, options=options, workers=workers, scheduler=scheduler,
-                     resume=resume, force=force, report=report)
+                     resume=resume, force=force, report=report, photo_timeout=photo_timeout)
     store = ResultsFile(results, resume=resume, force=force)
     if report is not None:
         store.check_report(report, force or resume)
@@ -379,26 +432,46 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
         raise BatchInputError("no photos among the inputs (looked for "
                               + " ".join(sorted(PHOTO_EXTENSIONS)[:6]) + " ... files)")
     client = dask_client(scheduler) if isinstance(scheduler, str) else scheduler
+    run = dict(workers=workers, scheduler=client, photo_timeout=photo_timeout,
+               fork=fork_workers)
     try:
-        rows, new, n_todo = _write_rows(store, photos, options, workers, client, progress)
+        rows, new, todo = _write_rows(store, photos, options, run, progress)
     finally:
         if client is not None and client is not scheduler:
             client.close()
-    combined = combine(rows)
+    notes = [] if client is not None else [plan_workers(workers, len(todo))[2]]
+    combined = combine(rows, combine_allowed)
+    notes += _unseen_flags(rows, combine_allowed)
     if report is not None:
-        fig = series_figure(rows, combined.to_dict() if combined else None,
-                            combined.paths if combined else (), series_axis(rows))
-        save_figure(fig, report, force=True)
+        _save_report(rows, combined, report, results)
     failed = tuple((r["path"], r["error"]) for r in rows if r["status"] != "ok")
     ok = [r for r in rows if r["status"] == "ok"]
     return BatchSummary(results=os.fspath(results), n_rows=len(rows), n_ok=len(ok),
                         n_failed=len(failed), n_flagged=sum(bool(r["flags"]) for r in ok),
-                        n_measured=len(new), n_resumed=len(photos) - n_todo,
+                        n_measured=len(new), n_resumed=len(photos) - len(todo),
                         n_skipped_files=n_other, combined=combined, failures=failed,
-                        report=report)
+                        report=report, notes=tuple(filter(None, notes)),
+                        not_combined="" if combined else why_not_combined(rows, combine_allowed))
 
 
-def _write_rows(store, photos, options, workers, scheduler, progress):
+def _unseen_flags(rows, allowed):
+    seen = {f for r in rows for f in r["flags"].split(";")}
+    return [f"--combine-flags-allowed {f}: no photo has this flag (misspelt?)"
+            for f in allowed if f not in seen]
+
+
+def _save_report(rows, combined, report, results):
+    """The series figure: photos in the combined estimate filled, the others hollow."""
+    fig = series_figure(rows, combined.to_dict() if combined else None,
+                        combined.paths if combined else (), series_axis(rows))
+    try:
+        save_figure(fig, report, force=True)
+    except OSError as exc:
+        raise BatchInputError(f"{report}: cannot write the report ({exc.strerror or exc}); "
+                              f"{results} was written whole") from None
+
+
+def _write_rows(store, photos, options, run, progress):
     """Measure the photos RESULTS does not hold yet, appending each row as it comes."""
     with store:
         kept = store.start(photos, options)
@@ -407,7 +480,7 @@ def _write_rows(store, photos, options, workers, scheduler, progress):
             progress.start(len(todo))
         new = []
         try:
-            for row in measure_many(todo, options, workers=workers, scheduler=scheduler):
+            for row in measure_many(todo, options, **run):
                 store.append(row)
                 new.append(row)
                 if progress is not None:
@@ -417,7 +490,7 @@ def _write_rows(store, photos, options, workers, scheduler, progress):
                 progress.close()
         rows = sort_rows(kept + new)
         store.finish(rows)
-    return rows, new, len(todo)
+    return rows, new, todo
 
 
 class TqdmProgress:
@@ -458,6 +531,24 @@ def _workers(text):
     return int(text)
 
 
+def _seconds(text):
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 0.1 <= v <= 86400:
+        raise argparse.ArgumentTypeError(f"--photo-timeout must be a number of seconds from 0.1 "
+                                         f"to 86400, got {text!r}")
+    return v
+
+
+def _flag_list(text):
+    try:
+        return parse_flag_list(text)
+    except BatchInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_arguments(p):
     """The batch-only options of ``sunangle batch`` (the measure options are cli's).
 
@@ -474,8 +565,19 @@ def add_arguments(p):
                    help="regions of each photo: its same-stem .json (default; a synth sidecar "
                    "counts), auto, or one regions FILE for all photos (a fixed camera)")
     p.add_argument("--workers", type=_workers, metavar="N",
-                   help="local worker processes (default: one per core; 1 measures in this "
-                   "process: on 2 cores as fast, but a decoder crash then stops the batch)")
+                   help="local worker processes, at most one per photo and per core (default: "
+                   "one per two cores, at least one: a photo that crashes or hangs the "
+                   "decoder costs only its own row); 1 measures in this process (as fast, "
+                   "but a decoder crash or hang then stops the batch)")
+    p.add_argument("--photo-timeout", type=_seconds, metavar="S",
+                   help="a photo not measured within S seconds becomes an error row and its "
+                   "worker is replaced (default: 20 s + 1 s per MB of file; not with "
+                   "--workers 1 or --scheduler)")
+    p.add_argument("--combine-flags-allowed", type=_flag_list, default=(), metavar="FLAG,...",
+                   help="flags that do not keep a photo out of the combined estimate (e.g. "
+                   "coloured_surface when the surface's colour is known not to bias the "
+                   "band); the summary names the photos combined and the flags that kept "
+                   "others out")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="measure on an existing Dask cluster, e.g. tcp://host:8786 "
                    "(sunangle[dask]; its workers must see the same paths)")
@@ -505,14 +607,30 @@ def cmd_batch(args, out, scene):
     try:
         summary = run_batch(args.inputs, args.output, options, workers=args.workers,
                             scheduler=args.scheduler, resume=args.resume, force=args.force,
-                            report=args.report, progress=progress)
-    except KeyboardInterrupt:
-        if os.path.exists(args.output) and err is not None:
-            print(f"sunangle batch: the photos finished so far are in {args.output}; run the "
-                  "same command with --resume to measure the rest", file=err, flush=True)
-        raise
-    if args.json:
-        print(strict_json(summary.to_dict()), file=out)
-    else:
-        print("\n".join(summary.lines()), file=out)
+                            report=args.report, progress=progress,
+                            photo_timeout=args.photo_timeout,
+                            combine_allowed=args.combine_flags_allowed, fork_workers=True)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP (Interrupted): one line
+        return _interrupted(args.output, getattr(exc, "signum", None), err)
+    text = (strict_json(summary.to_dict()) if args.json else "\n".join(summary.lines())) + "\n"
+    try:
+        out.write(text)
+        out.flush()
+    except OSError as exc:
+        silence_stdout()  # (the exit's flush must not fail again)
+        why = exc.strerror or str(exc)
+        raise BatchInputError(f"cannot write the summary to standard output ({why}); "
+                              f"{args.output} was written whole") from None
     return summary.exit_code
+
+
+def _interrupted(results, signum, err):
+    """The one stderr line of an interrupted batch, and its exit code."""
+    what = f"terminated (signal {signum})" if signum else "interrupted"
+    there = [p for p in (results, f"{results}.partial.jsonl") if os.path.exists(p)]
+    said = (f"the photos finished so far are in {there[0]}; run the same command with "
+            "--resume to measure the rest" if there else "nothing was written")
+    if err is not None:
+        with contextlib.suppress(OSError, ValueError):
+            print(f"sunangle batch: {what}; {said}", file=err, flush=True)
+    return 128 + signum if signum else 130

@@ -108,6 +108,10 @@ def _is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _positive_finite(v):
+    return _is_number(v) and abs(v) < 1e300 and math.isfinite(v) and v > 0
+
+
 def _coord(v, what, integer):
     """One coordinate from JSON: a finite number in range; whole pixels for rectangles."""
     if not _is_number(v):
@@ -277,6 +281,10 @@ def _check_sidecar(doc):
     for k, v in (doc.get("truth") or {}).items():
         if v is not None and not isinstance(v, (int, float, str)):
             raise RegionError(f'"truth" entry {k!r} must be a number, got {_short(v)}')
+        # the two that results and figures read as numbers: finite (a 400-digit integer is not
+        # a float) and > 0; measure and batch refuse such a sidecar alike
+        if k in ("ratio", "solid_angle_sr") and v is not None and not _positive_finite(v):
+            raise RegionError(f'"truth" entry {k!r} must be a finite number > 0, got {_short(v)}')
 
 
 #: Geometry kinds and the numbers each takes (see estimator.scene.skyview.sky_view_from_geometry).
