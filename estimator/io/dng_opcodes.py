@@ -156,6 +156,22 @@ class GainMap:
         return (a[:, j0] * (1 - tx)[None, :] + a[:, j1] * tx[None, :]).astype(np.float32)
 
 
+    def at(self, ys, xs, shape, plane=0):
+        """Gains at scattered pixels (ys[i], xs[i]) (float64)."""
+        g = self.gains[:, :, min(plane, self.gains.shape[2] - 1)].astype(np.float64)
+        i0, i1, ty = _axis_weights(ys, shape[0], self.origin[0], self.spacing[0], g.shape[0])
+        j0, j1, tx = _axis_weights(xs, shape[1], self.origin[1], self.spacing[1], g.shape[1])
+        ty, tx = ty.astype(np.float64), tx.astype(np.float64)
+        return ((g[i0, j0] * (1 - tx) + g[i0, j1] * tx) * (1 - ty)
+                + (g[i1, j0] * (1 - tx) + g[i1, j1] * tx) * ty)
+
+    def covers(self, ys, xs):
+        """Which pixels (ys[i], xs[i]) of the opcode's image the opcode touches."""
+        t, l, b, r = self.area
+        return ((ys >= t) & (ys < b) & (xs >= l) & (xs < r) & ((ys - t) % self.pitch[0] == 0)
+                & ((xs - l) % self.pitch[1] == 0))
+
+
 def _axis_weights(pix, size, origin, spacing, n):
     """Lower and upper map index and the upper one's weight for pixel indices `pix`."""
     f = (((np.asarray(pix, np.float64) + 0.5) / size) - origin) / spacing
@@ -199,16 +215,25 @@ class FixVignetteRadial:
 
     def values(self, rows, cols, shape):
         """(len(rows), len(cols)) float32 gains (pixel centres at index + 0.5, as the SDK)."""
+        dy, dx = self._d2(rows, 0, shape), self._d2(cols, 1, shape)
+        return self._gain(dy[:, None] + dx[None, :]).astype(np.float32)
+
+    def at(self, ys, xs, shape, plane=0):
+        """Gains at scattered pixels (float64)."""
+        return self._gain(self._d2(ys, 0, shape) + self._d2(xs, 1, shape))
+
+    def _d2(self, pix, axis, shape):
         h, w = shape
         cy, cx = self.center[1] * h, self.center[0] * w
         rmax = math.hypot(max(cy, h - cy), max(cx, w - cx))
-        dy = ((np.asarray(rows, np.float64) + 0.5 - cy) / rmax) ** 2
-        dx = ((np.asarray(cols, np.float64) + 0.5 - cx) / rmax) ** 2
-        r2 = dy[:, None] + dx[None, :]
+        c = cy if axis == 0 else cx
+        return ((np.asarray(pix, np.float64) + 0.5 - c) / rmax) ** 2
+
+    def _gain(self, r2):
         g = np.zeros_like(r2)
         for k in reversed(self.k):  # Horner in r^2
             g = (g + k) * r2
-        return (g + 1.0).astype(np.float32)
+        return g + 1.0
 
 
 def fix_vignette_radial_opcode(k, cx=0.5, cy=0.5, flags=0):
@@ -245,6 +270,16 @@ def decode_opcodes(lists, path=""):
                     "with Adobe DNG Converter or export a linear TIFF/EXR")
             names.append(label)
     return gains, tuple(names)
+
+
+def _bilinear_grid(op, rows, cols, shape):
+    """A GainMap's gains (float64) at fractional pixel positions rows x cols."""
+    g = op.gains[:, :, min(op.plane, op.gains.shape[2] - 1)].astype(np.float64)
+    i0, i1, ty = _axis_weights(rows, shape[0], op.origin[0], op.spacing[0], g.shape[0])
+    j0, j1, tx = _axis_weights(cols, shape[1], op.origin[1], op.spacing[1], g.shape[1])
+    ty, tx = ty.astype(np.float64), tx.astype(np.float64)
+    a = g[i0] * (1 - ty)[:, None] + g[i1] * ty[:, None]
+    return a[:, j0] * (1 - tx)[None, :] + a[:, j1] * tx[None, :]
 
 
 class DngGain:
@@ -300,6 +335,66 @@ class DngGain:
         if not cells:
             return radial
         return radial * (sum(cells.values()) / np.float32(len(cells)))
+
+    @property
+    def tiles_ok(self):
+        """True when tile sums of a mosaic can be corrected per tile (:meth:`tile_factors`):
+        maps on every pixel or on one cell of the 2x2 CFA, over the whole frame."""
+        return self.cfa_planes and self.scale == 1 and all(
+            isinstance(op, FixVignetteRadial) or (
+                op.pitch[0] in (1, 2) and op.pitch[1] in (1, 2) and op.area[0] <= self.offset[0] + 1
+                and op.area[1] <= self.offset[1] + 1 and op.area[2] >= self.frame[0]
+                and op.area[3] >= self.frame[1]) for op in self.ops)
+
+    def tile_factors(self, y0, y1, x0, x1, tile, p, q):
+        """(nty, ntx) correction factor of the pixels of window cell (p, q) in each tile.
+
+        ``1 / mean(1 / G)`` over those pixels: a tile's ``sum(v) / mean(1 / G)`` is
+        ``sum(v G)`` when the scene is uniform within the tile (the recorded v then
+        varies as 1 / G; ``mean(G)`` would be biased by var(G) / G^2, 5e-4 on a steep
+        synthetic map). The mean is taken at the four points centroid +- one standard
+        deviation of the pixels' positions along each axis (exact for a quadratic in
+        each axis); a scene edge across a tile leaves the covariance of v and G within
+        it (tested against the per-pixel path).
+        """
+        oy, ox = self.offset
+        cy, sy = self._moments(y0, y1, tile, p)
+        cx, sx = self._moments(x0, x1, tile, q)
+        rows = (np.stack([cy - sy, cy + sy], 1).ravel() + oy)
+        cols = (np.stack([cx - sx, cx + sx], 1).ravel() + ox)
+        g = np.ones((rows.size, cols.size))
+        for op in self.ops:
+            if isinstance(op, GainMap):
+                if (((y0 + p + oy - op.area[0]) % op.pitch[0])
+                        or ((x0 + q + ox - op.area[1]) % op.pitch[1])):
+                    continue  # a map of another CFA cell
+                g *= _bilinear_grid(op, rows, cols, self.frame)
+            else:
+                g *= op._gain(op._d2(rows, 0, self.frame)[:, None] + op._d2(cols, 1, self.frame)[None, :])
+        inv = (1.0 / g).reshape(cy.size, 2, cx.size, 2).mean(axis=(1, 3))
+        return 1.0 / inv
+
+    @staticmethod
+    def _moments(a0, a1, tile, parity):
+        """Mean and standard deviation of the positions a0 + parity + 2k in each tile of [a0, a1)."""
+        starts = np.arange(a0, a1, tile)
+        ends = np.minimum(starts + tile, a1)
+        first = starts + parity
+        n = np.maximum((ends - first + 1) // 2, 1)
+        return (first + (n - 1)).astype(np.float64), np.sqrt((n * n - 1) / 3.0)
+
+    def points(self, ys, xs):
+        """G at scattered data pixels (float64)."""
+        oy, ox = self.offset
+        ys, xs = np.asarray(ys) + oy, np.asarray(xs) + ox
+        out = np.ones(ys.shape)
+        for op in self.ops:
+            if isinstance(op, GainMap):
+                hit = op.covers(ys, xs)
+                out[hit] *= op.at(ys[hit], xs[hit], self.frame, op.plane)
+            else:
+                out *= op.at(ys, xs, self.frame)
+        return out
 
     def apply(self, values, y0, y1, x0, x1):
         """`values` of the data window [y0:y1, x0:x1] corrected: times G (float32)."""

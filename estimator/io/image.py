@@ -351,10 +351,12 @@ class LinearImage:
     def has_raw_tile_sums(self, tile):
         """True when :meth:`raw_tile_sums` can serve tiles of `tile` px (2x2 Bayer counts).
 
-        Not with a vignetting gain: raw counts cannot be corrected before they are summed.
+        Not with a vignetting gain, unless it gives per-tile factors (a DNG's gain map:
+        each tile's per-cell sum times the cell's mean gain over the tile, see
+        :meth:`estimator.io.dng_opcodes.DngGain.tile_factors`).
         """
         return (self._counts is not None and self.cfa_pattern.shape == (2, 2)
-                and tile % 2 == 0 and self.gain is None)
+                and tile % 2 == 0 and (self.gain is None or getattr(self.gain, "tiles_ok", False)))
 
     def with_gain(self, gain):
         """The same image with a vignetting gain (``gain.window(y0, y1, x0, x1)``) divided out,
@@ -407,7 +409,10 @@ class LinearImage:
                 b = float(self._black_tile[(y0 + p) % 2, (x0 + q) % 2])
                 inv = float(self._range_tile[(y0 + p) % 2, (x0 + q) % 2])
                 s, k = sums[:, p, :, q].ravel(), n[:, p, :, q].ravel()
-                out_s[c] += (s - b * k) * inv
+                part = (s - b * k) * inv
+                if self.gain is not None:  # the cell's mean gain over each tile
+                    part *= self.gain.tile_factors(y0, y1, x0, x1, tile, p, q).ravel()
+                out_s[c] += part
                 out_n[c] += k
         ty, tx = np.mgrid[0:nty, 0:ntx]
         centers = np.stack([y0 + (ty.ravel() + 0.5) * tile, x0 + (tx.ravel() + 0.5) * tile], axis=1)
@@ -439,7 +444,12 @@ class LinearImage:
         clipped = counts >= self._saturation_tile.ravel()[cell]
         ok = ~clipped
         idx = cell[ok] * n_groups + groups[ok]
-        s = np.bincount(idx, weights=counts[ok], minlength=4 * n_groups).reshape(4, n_groups)
+        w = counts[ok]
+        if self.gain is not None:  # (c - b) G per pixel == (c G - b G): black times the gain sum
+            g = self.gain.points(ys[ok], xs[ok])
+            w = w * g
+            gs = np.bincount(idx, weights=g, minlength=4 * n_groups).reshape(4, n_groups)
+        s = np.bincount(idx, weights=w, minlength=4 * n_groups).reshape(4, n_groups)
         k = np.bincount(idx, minlength=4 * n_groups).reshape(4, n_groups).astype(np.float64)
         C = len(self.channel_names)
         out_s, out_n = np.zeros((C, n_groups)), np.zeros((C, n_groups))
@@ -447,7 +457,8 @@ class LinearImage:
             for j in range(2):
                 c = int(self.cfa_pattern[i, j])
                 b, inv = float(self._black_tile[i, j]), float(self._range_tile[i, j])
-                out_s[c] += (s[2 * i + j] - b * k[2 * i + j]) * inv
+                kb = k[2 * i + j] if self.gain is None else gs[2 * i + j]
+                out_s[c] += (s[2 * i + j] - b * kb) * inv
                 out_n[c] += k[2 * i + j]
         return out_s, out_n, np.bincount(groups[clipped], minlength=n_groups).astype(np.int64)
 

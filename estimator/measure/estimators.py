@@ -315,7 +315,8 @@ def estimate_median(inp):
     to rounding (at most a few ulp from np.quantile's).
     """
     image, tile = inp.image, inp.tile
-    fast = all(wm.is_solid for wm in (inp.lit, inp.shadow)) and image.has_raw_tile_sums(tile)
+    fast = (all(wm.is_solid for wm in (inp.lit, inp.shadow)) and image.has_raw_tile_sums(tile)
+            and image.gain is None)  # raw-count histograms hold no per-pixel gain
     parts = both(lambda wm: (_median_parts_raw if fast else _median_parts)(image, wm, tile),
                  inp.lit, inp.shadow)
     (ctl, chan_l), (cts, chan_s) = parts
