@@ -109,7 +109,53 @@ def add_synth_arguments(y):
                    help="local capture time written into the DNG (EXIF DateTimeOriginal)")
     y.add_argument("--exif-utc-offset", metavar="+HH:MM",
                    help="the capture time's UTC offset written into the DNG (OffsetTimeOriginal)")
+    _dng_variant_arguments(y)
     y.add_argument("--force", action="store_true", help="overwrite existing files")
+
+
+def _dng_variant_arguments(y):
+    """Phone, drone and converter DNGs (issue 27): estimator.synth.dng_variants."""
+    y.add_argument("--dng-gain-map", choices=("opcodelist2", "opcodelist3", "radial"),
+                   help="write the lens shading (--vignetting F) into the DNG for the reader "
+                   "to undo: four per-cell GainMaps in OpcodeList2 (Android), one in "
+                   "OpcodeList3 (DJI), or FixVignetteRadial (F at the corners)")
+    y.add_argument("--linearization-table", action="store_true",
+                   help="store square-root codes with a LinearizationTable")
+    y.add_argument("--black-delta", action="store_true",
+                   help="add per-column and per-row black offsets (BlackLevelDeltaH/V)")
+    y.add_argument("--linear-raw", action="store_true",
+                   help="write a LinearRaw (demosaiced, 3 samples per pixel) DNG")
+    y.add_argument("--active-area", type=_margins, metavar="TOP,LEFT",
+                   help="masked margins before the ActiveArea (even pixels)")
+
+
+def _margins(text):
+    try:
+        top, left = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--active-area must be TOP,LEFT, got {text!r}") from None
+    if top < 0 or left < 0 or top % 2 or left % 2 or max(top, left) > 4096:
+        raise argparse.ArgumentTypeError(f"--active-area margins must be even, 0..4096, got {text}")
+    return top, left
+
+
+def _dng_variant(args, spec):
+    """(DngVariant or None, spec): the radial variant shades the scene itself."""
+    from ..synth.dng_variants import DngVariant
+    on = (args.dng_gain_map, args.linearization_table, args.black_delta, args.linear_raw,
+          args.active_area)
+    if not any(on):
+        return None, spec
+    if not args.output.lower().endswith(".dng"):
+        raise UsageError("--dng-gain-map, --linearization-table, --black-delta, --linear-raw "
+                         "and --active-area need a .dng output")
+    falloff = 2.0 / 3.0
+    if args.dng_gain_map == "radial":
+        falloff = spec.vignetting or falloff
+        spec = replace(spec, vignetting=0.0)
+    return DngVariant(gain_map=args.dng_gain_map, radial_falloff=falloff,
+                      linearization_table=args.linearization_table, black_delta=args.black_delta,
+                      linear_raw=args.linear_raw, active_area=args.active_area), spec
 
 
 def synth_specs(args):
@@ -286,11 +332,12 @@ def cmd_synth(args, out):
     spec, cam = synth_specs(args)
     if args.lens:
         spec = replace(spec, lens=args.lens)
+    variant, spec = _dng_variant(args, spec)
     command = "sunangle " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
     scene = synth.render_scene(spec, cam)
     flat = (flat_path, synth.flat_frame(scene)) if flat_path else None
     img, side = synth.write_scene(scene, args.output, force=args.force, command=command,
-                                  exif=exif, flat=flat)
+                                  exif=exif, flat=flat, dng=variant)
     t = scene.truth()
     if getattr(args, "spectrum_note", None):
         print(f"sunangle synth: note: {args.spectrum_note}", file=sys.stderr)
