@@ -19,8 +19,9 @@ from .constants import FIGURE_FORMATS, SUN_SOLID_ANGLE_SR, TEXTBOOK_LUMINANCE_RA
 from .errors import EstimatorError
 from .io.atomic import atomic_path, check_output
 from .penumbra.profile import edge_profile
+from .report_kw import kw_panel
 
-__all__ = ["measurement_figure", "pitfall_figure", "speed_accuracy_figure", "stability_figure",
+__all__ = ["measurement_figure", "kw_figure", "pitfall_figure", "speed_accuracy_figure", "stability_figure",
            "save_figure", "pyplot", "COLORS"]
 
 #: Okabe-Ito colours by role.
@@ -131,8 +132,8 @@ def measurement_figure(result, *, truth=None):
     auto = result.auto is not None
     geo = getattr(result, "geometry", None)
     rows = 3 if geo is not None and geo.profile is not None else 2
-    fig = plt.figure(figsize=(14, 8.5 if rows == 2 else 12), layout="constrained")
-    gs = fig.add_gridspec(rows, 3 if auto else 2, height_ratios=[1.25, 1, 1][:rows])
+    fig = plt.figure(figsize=(14, (8.5 if rows == 2 else 12) + 5), layout="constrained")
+    gs = fig.add_gridspec(rows + 1, 3 if auto else 2, height_ratios=[1.25, 1, 1][:rows] + [1.3])
     if rows == 3:
         _penumbra_panel(fig.add_subplot(gs[2, 0]), fig.add_subplot(gs[2, 1:] if auto else gs[2, 1]),
                         geo)
@@ -149,7 +150,30 @@ def measurement_figure(result, *, truth=None):
     _ratio_panel(ax_ratio, m, truth)
     # --- solid angle against the real sun, model, flags
     _sun_panel(ax_sun, est, m, truth)
+    kw_panel(fig.add_subplot(gs[rows, :]), result)  # the K-Omega picture, full width
     fig.suptitle("sun solid angle from a lit/shadow ratio", fontsize=14)
+    return fig
+
+
+def kw_figure(results):
+    """The K-Omega picture (:mod:`estimator.report_kw`) of a result, or of several side by side.
+
+    Parameters
+    ----------
+    results : PhotoResult or SolidAngleEstimate, or a list of them
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = pyplot()
+    items = list(results) if isinstance(results, (list, tuple)) else [results]
+    fig, axes = plt.subplots(1, len(items), figsize=(5.6 * len(items), 6.4), layout="constrained",
+                             squeeze=False)
+    for ax, r in zip(axes[0], items):
+        kw_panel(ax, r)
+    fig.suptitle("A shadow photo measures \u03a9 \u00d7 K; the sun's size or K picks the point",
+                 fontsize=12)
     return fig
 
 

@@ -33,7 +33,7 @@ def _gids(fig):
 
 def test_measurement_figure_panels(hard_result):
     fig = measurement_figure(hard_result)
-    assert len(fig.axes) == 4  # image, histograms, ratio, solid angle
+    assert len(fig.axes) == 5  # image, histograms, ratio, solid angle, the K-Omega picture
     gids = _gids(fig)
     assert gids.count("region-lit") == 1 and gids.count("region-shadow") == 1
     assert "excluded-clipped" in gids  # the clipped pixels are marked
@@ -50,7 +50,7 @@ def test_measurement_figure_panels(hard_result):
 
 def test_auto_figure_has_segmentation_map(auto_result):
     fig = measurement_figure(auto_result)
-    assert len(fig.axes) == 5
+    assert len(fig.axes) == 6  # with the segmentation map and the K-Omega picture
     gids = _gids(fig)
     assert "segmentation" in gids and "excluded-band" in gids
 

@@ -7,6 +7,7 @@ Shared by the subcommands (:mod:`estimator.cli.command`, :mod:`estimator.cli.syn
 from __future__ import annotations
 
 import argparse
+import datetime
 import math
 import re
 
@@ -15,7 +16,7 @@ from ..scene.sky import parse_sky
 
 __all__ = ["EXIT_INTERNAL", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "K_RANGE", "Parser",
            "UsageError", "one_line", "number", "integer", "size_type", "choice", "DEG", "K_TYPE",
-           "VIEW", "sky_type"]
+           "VIEW", "sky_type", "date_type"]
 
 EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 1, 2, 130
 #: The accepted sun/sky luminance ratios K (a clear sky gives about 3e5, docs/physics.md).
@@ -102,3 +103,11 @@ def sky_type(text):
 
 
 # ------------------------------------------------------------------ parser
+
+
+def date_type(text):
+    """A day as YYYY-MM-DD (the photo's, for the real sun's size)."""
+    try:
+        return datetime.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--date must be a day as YYYY-MM-DD, got {text!r}") from None

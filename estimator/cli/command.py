@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime
 import errno
 import io
 import math
@@ -46,6 +45,7 @@ from .args import (
     Parser,
     UsageError,
     choice,
+    date_type,
     number,
     one_line,
     sky_type,
@@ -209,17 +209,10 @@ def _add_solve(s):
                    required=True, help="lit/shadow ratio")
     s.add_argument("--ratio-ci", type=number("a ratio bound", 0, 1e7, lo_open=True), nargs=2,
                    metavar=("LO", "HI"), help="interval of the ratio to propagate (must hold it)")
-    s.add_argument("--date", type=_date, metavar="YYYY-MM-DD", help="the day of the photo: the "
+    s.add_argument("--date", type=date_type, metavar="YYYY-MM-DD", help="the day of the photo: the "
                    "real sun's size from the Earth-Sun distance (default: the mean sun, with the "
                    "year's range as its interval)")
     _scene_args(s)
-
-
-def _date(text):
-    try:
-        return datetime.date.fromisoformat(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--date must be a day as YYYY-MM-DD, got {text!r}") from None
 
 
 def _add_synth(y):
@@ -344,15 +337,14 @@ def _print_estimate(est, out):
     print(f"angular diameter:  {d['angular_diameter_deg']:.4f} deg  "
           f"{_fmt_ci(d['angular_diameter_ci_deg'], '.4f')}", file=out)
     print(f"real sun:          {d['real_sun_solid_angle_sr']:.4g} sr, "
-          f"{d['real_sun_angular_diameter_deg']:.4f} deg ({_sun_when(d)})  -> estimate is "
+          f"{d['real_sun_angular_diameter_deg']:.4f} deg ({est.sun.when})  -> estimate is "
           f"{d['relative_to_sun']:.3f} x the real sun", file=out)
     print(f"shadow depth:      {d['shadow_depth_stops']:.2f} stops; the sun gives "
           f"{100 * d['sun_share_of_lit']:.1f}% of the lit patch's light", file=out)
-    ci = d["real_sun_luminance_ratio_ci"] or (None, None)
-    print(f"K for the real sun: {_k(d['real_sun_luminance_ratio'])}  [{_k(ci[0])}, {_k(ci[1])}] "
-          "(the K that makes this ratio the real sun's size"
-          + (f"; {_k(d['mean_sun_luminance_ratio'])} for the mean sun)" if d["real_sun_day"]
-             else ")"), file=out)
+    ci, mean = d["real_sun_luminance_ratio_ci"] or (None, None), d["mean_sun_luminance_ratio"]
+    print(f"K for the real sun: {_k(d['real_sun_luminance_ratio'])}  [{_k(ci[0])}, {_k(ci[1])}] (the "
+          "K that makes this ratio the real sun's size" + (f"; {_k(mean)} for the mean sun)"
+                                                          if d["real_sun_day"] else ")"), file=out)
     print(f"model:             {d['model']} ({d['model_reason']})", file=out)
     print(f"luminance ratio K: {d['luminance_ratio']:.6g}"
           + (f"  {_fmt_ci(d['luminance_ratio_ci'], '.6g')}" if d["luminance_ratio_ci"] else ""),
@@ -362,14 +354,6 @@ def _print_estimate(est, out):
 def _k(v):
     """K to 4 significant figures with thousands separators: 184,954 -> '185,000'."""
     return f"{float(f'{v:.4g}'):,.0f}" if v is not None and math.isfinite(v) else "n/a"
-
-
-def _sun_when(d):
-    """'on 2026-06-21' or 'mean; 0.5242-0.5420 deg over the year'."""
-    if d["real_sun_day"]:
-        return f"on {d['real_sun_day']}"
-    lo, hi = d["real_sun_angular_diameter_ci_deg"]
-    return f"mean; {lo:.4f}-{hi:.4f} deg over the year"
 
 
 def _print_measurement(res, out):

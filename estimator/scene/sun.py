@@ -257,6 +257,14 @@ class RealSun:
     def angular_diameter_ci_rad(self):
         return (2.0 * _cap(self.distance_range_au[1])[0], 2.0 * _cap(self.distance_range_au[0])[0])
 
+    @property
+    def when(self):
+        """'on 2026-06-21', or 'mean; 0.5241-0.5420 deg over the year', for people."""
+        if self.day:
+            return f"on {self.day}"
+        lo, hi = (math.degrees(v) for v in self.angular_diameter_ci_rad)
+        return f"mean; {lo:.4f}-{hi:.4f} deg over the year"
+
     def to_dict(self):
         return {"real_sun_solid_angle_sr": self.solid_angle_sr,
                 "real_sun_solid_angle_ci_sr": list(self.solid_angle_ci_sr),
