@@ -49,11 +49,12 @@ def _field(shape, rng, scale, sd):
     return np.exp(up)
 
 
-def render(layers, shape=(400, 600), seed=0, level=0.45, glints=0.0):
+def render(layers, shape=(400, 600), seed=0, level=0.45, glints=0.0, shading=None):
     """A mosaic LinearImage of `layers`: [(bool mask (H, W), material, light, texture sd), ...].
 
     `level`: the brightest layer's green at this fraction of white. `glints`: the fraction
-    of water pixels replaced by clipped specular highlights.
+    of water pixels replaced by clipped specular highlights. `shading`: an (H, W) factor on
+    every channel (vignetting, uneven light).
     """
     rng = np.random.default_rng(seed)
     h, w = shape
@@ -63,6 +64,8 @@ def render(layers, shape=(400, 600), seed=0, level=0.45, glints=0.0):
         for c, v in enumerate(response(material, light)):
             rgb[c][mask] = v * tex[mask]
     rgb /= max(response(m, li)[1] for _, m, li, _ in layers) / level
+    if shading is not None:
+        rgb *= shading
     chan = np.where(RGGB == 3, 1, RGGB)
     sig = np.empty(shape)
     for i in range(2):
@@ -111,11 +114,14 @@ def two_materials(left="neutral 8 (.23 D)", right="dark skin", light="sun", shap
                    (cols(shape, w // 2, w), right, light, sd[1])], shape, seed)
 
 
-def sun_and_shade(material="neutral 5 (.70 D)", shape=(400, 600), seed=2, sd=0.05):
-    """One surface, its left half in sun and its right half in shade (a real shadow edge)."""
+def sun_and_shade(material="neutral 5 (.70 D)", shape=(400, 600), seed=2, sd=0.05, gradient=0.0):
+    """One surface, its left half in sun and its right half in shade (a real shadow edge),
+    the light falling off by `gradient` from the left edge to the right (uneven light)."""
     w = shape[1]
+    ramp = 1.0 - gradient * (np.arange(w) + 0.5) / w
     return render([(cols(shape, 0, w // 2), material, "sun", sd),
-                   (cols(shape, w // 2, w), material, "shade", sd)], shape, seed)
+                   (cols(shape, w // 2, w), material, "shade", sd)], shape, seed,
+                  shading=np.broadcast_to(ramp, shape) if gradient else None)
 
 
 def write_dng(image, path):
@@ -126,3 +132,21 @@ def write_dng(image, path):
     cam = CameraSpec(cfa="RGGB", black_level=BLACK, white_level=WHITE)
     path.write_bytes(dng_bytes(image.counts, cam, xyz_to_camera=_light()[2]))
     return path
+
+
+def vignetting(shape, fall_off):
+    """cos^4-like radial fall-off: 1 at the centre, 1 - `fall_off` at the corners."""
+    h, w = shape
+    y, x = np.mgrid[0:h, 0:w]
+    rr = ((x - w / 2) ** 2 + (y - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    return 1.0 - fall_off * rr
+
+
+def one_light(material="foliage", shape=(400, 600), seed=3, sd=0.15, fall_off=0.3, patches=0.0):
+    """One surface all in the same light (no shadow), vignetted; `patches`: log-sd of a
+    texture varying over 100 px (grass is not the same everywhere)."""
+    rng = np.random.default_rng(seed + 100)
+    shade = vignetting(shape, fall_off)
+    if patches:
+        shade = shade * _field(shape, rng, 100, patches)
+    return render([(np.ones(shape, bool), material, "sun", sd)], shape, seed, shading=shade)

@@ -20,6 +20,7 @@ __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "GRADIENT_DELTA_BIC", "MIN_EFFECT", "PENUMBRA_STEP", "MIXED_TEXTURE",
            "MIXED_TEXTURE_GAP", "DISAGREEMENT_MIN", "IMPRECISE",
            "measurement_flags", "illumination_flags", "method_disagreement", "imprecise",
+           "FIT_CONFOUNDED", "gradient_confounded",
            "implausible", "PLAUSIBLE_SUN_FACTOR"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
@@ -44,6 +45,11 @@ DAYLIGHT_PAIRS_XY = (((0.3335, 0.3454), (0.2583, 0.2677)), ((0.3545, 0.3664), (0
 CHANNEL_BAND_MARGIN = 0.05
 #: BIC difference above which the data "very strongly" ask for a gradient [Kass & Raftery 1995].
 GRADIENT_DELTA_BIC = 10.0
+#: Confounding (R^2 of the lit indicator on the gradient terms,
+#: :func:`estimator.measure.illumination.step_confounding`) above which a fitted gradient
+#: cannot be told from the lit/shadow step: 0.95 is two regions more than 1.5x their width
+#: apart (0.75 side by side); fit's interval then spans the constant model's too.
+FIT_CONFOUNDED = 0.95
 #: Smallest log-ratio change (0.5%) that the gradient and penumbra flags report.
 MIN_EFFECT = 0.005
 #: Smallest deviation of the edge tiles (2%) that the penumbra flag reports: texture
@@ -183,7 +189,7 @@ def illumination_flags(fit, method, log_r):
                               f"the illumination varies smoothly across the regions (a {fit.surface} "
                               f"surface is preferred by BIC, delta {fit.delta_bic:.0f}); with it the "
                               f"ratio is {math.exp(fit.log_ratio):.4f}, not {math.exp(log_r):.4f} "
-                              "(vignetting or a sky gradient): use --method fit"))
+                              f"(vignetting or a sky gradient): {_gradient_remedy(fit)}"))
     el, es = fit.edge_residual_lit, fit.edge_residual_shadow
     if (el < -max(3 * fit.edge_residual_se_lit, PENUMBRA_STEP)
             or es > max(3 * fit.edge_residual_se_shadow, PENUMBRA_STEP)):
@@ -191,6 +197,30 @@ def illumination_flags(fit, method, log_r):
                           f"{100 * el:+.1f}%, shadow {100 * es:+.1f}% against the rest): the "
                           "regions reach into the penumbra; keep them further from the edge"))
     return flags
+
+
+def _gradient_remedy(fit):
+    remedy = ("divide the vignetting out with a flat frame (--vignetting flat --flat FILE) or "
+              "the lens profile (--vignetting lensfun)")
+    if getattr(fit, "step_confounding", 0.0) > FIT_CONFOUNDED:
+        return (f"--method fit cannot tell this gradient from the lit/shadow step here (the "
+                f"regions are far apart: position explains {100 * fit.step_confounding:.0f}% of "
+                f"which region a tile is in); {remedy}, or draw the regions closer together")
+    return f"use --method fit, or {remedy}"
+
+
+def gradient_confounded(fit, widened):
+    """`gradient_confounded` for the fit method when its gradient cannot be told from the step."""
+    if fit is None or fit.surface == "constant" or not fit.step_confounding > FIT_CONFOUNDED:
+        return []
+    return [Flag("gradient_confounded", f"the fitted {fit.surface} gradient cannot be told from "
+                 f"the lit/shadow step (the regions are far apart: position explains "
+                 f"{100 * fit.step_confounding:.0f}% of which region a tile is in, above "
+                 f"{100 * FIT_CONFOUNDED:.0f}%), so the interval "
+                 + ("was widened to hold the constant model's too" if widened else
+                    "holds the constant model's")
+                 + "; divide the vignetting out with a flat frame (--vignetting flat --flat FILE) "
+                 "or the lens profile (--vignetting lensfun), or draw the regions closer together")]
 
 
 def method_disagreement(edge, means):

@@ -33,7 +33,7 @@ import numpy as np
 from ..stats.nearest import grid_distance, nearest_distance
 from ..stats.robust import blocked_var
 
-__all__ = ["SURFACES", "IlluminationFit", "fit_illumination", "tile_log_means"]
+__all__ = ["SURFACES", "IlluminationFit", "fit_illumination", "tile_log_means", "step_confounding"]
 
 SURFACES = ("constant", "planar", "quadratic")
 
@@ -57,6 +57,9 @@ class IlluminationFit:
     edge_residual_lit, edge_residual_shadow : float
         Mean residual of the tiles nearest the other region (penumbra check).
     edge_residual_se_lit, edge_residual_se_shadow : float
+    step_confounding : float
+        R^2 of the lit/shadow indicator on the chosen surface's gradient terms: how well a
+        gradient alone can mimic the step (:func:`step_confounding`).
     """
 
     surface: str
@@ -69,6 +72,7 @@ class IlluminationFit:
     edge_residual_shadow: float
     edge_residual_se_lit: float
     edge_residual_se_shadow: float
+    step_confounding: float = 0.0
 
 
 def tile_log_means(stats, min_fill=0.5, channel=None, weights=None):
@@ -128,6 +132,22 @@ def _ols(X, y, centers, tile):
     return beta, var, resid, rss, min(units, n) - k, bic
 
 
+def step_confounding(X):
+    """R^2 of the lit indicator (column 1 of the design `X`) on the other columns.
+
+    0 when position says nothing about which region a tile is in (the regions interleave),
+    0.75 for two halves of a frame side by side (a step against a ramp), 12/13 = 0.92 for
+    two regions a gap of their own width apart, 0.96 for a gap of twice it: the nearer 1,
+    the more a smooth surface extrapolated across the gap can pass for the step (the
+    variance inflation 1/(1 - R^2) of the ratio term is what the data cannot separate).
+    """
+    lit = X[:, 1]
+    rest = np.delete(X, 1, axis=1)
+    coef, *_ = np.linalg.lstsq(rest, lit, rcond=None)
+    res, dev = lit - rest @ coef, lit - lit.mean()
+    return float(1.0 - (res @ res) / (dev @ dev)) if dev @ dev > 0 else 1.0
+
+
 def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
                      edge_tiles=1.0, channel=None, weights=None, pitches=None):
     """Fit the constant and gradient surfaces to tile log means; choose by BIC.
@@ -180,6 +200,7 @@ def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
     else:
         chosen = surface
     beta, var, resid, _, dof, _ = fits[chosen]
+    confounding = step_confounding(_design(lit_flag, uv, chosen)) if chosen != "constant" else 0.0
     const = fits["constant"]
     # penumbra check: residuals of the tiles nearest the other region
     if pitches is None:
@@ -208,4 +229,4 @@ def fit_illumination(lit_stats, shadow_stats, tile, data_shape, *, surface=None,
         dof=int(dof), bic={s: float(f[5]) for s, f in fits.items()},
         delta_bic=float(const[5] - fits[chosen][5]),
         edge_residual_lit=el, edge_residual_shadow=es, edge_residual_se_lit=sel,
-        edge_residual_se_shadow=ses)
+        edge_residual_se_shadow=ses, step_confounding=confounding)

@@ -19,7 +19,8 @@ from ..errors import RegionError
 from ..stats.robust import t_quantile
 from . import estimators
 from ._parallel import both
-from .flags import colour_flags, illumination_flags, measurement_flags, method_disagreement
+from .flags import (FIT_CONFOUNDED, colour_flags, gradient_confounded, illumination_flags,
+                    measurement_flags, method_disagreement)
 from .illumination import fit_illumination
 from .surface import same_surface, surface_flags
 from .tiles import check_disjoint, coarsen, region_tile_stats, texture
@@ -187,6 +188,30 @@ def _channel_ratios(image, ls, ss, result, confidence):
         for c in result.channels)
 
 
+def _with_constant_model(inp, result, no_sun, confidence, intervals):
+    """(se, ci, se_stat, ci_stat, widened): a gradient fit's `intervals` (the same four),
+    widened to hold the constant model's (the region means') when the gradient cannot be
+    told from the step (FIT_CONFOUNDED) or when the constant model cannot rule out 'no sun':
+    a fitted gradient never manufactures a sun signal the region means do not show."""
+    se, ci, se_stat, ci_stat = intervals
+    illum = inp.illumination
+    confounded = (illum is not None and illum.surface != "constant"
+                  and illum.step_confounding > FIT_CONFOUNDED)
+    mean = estimators.estimate_mean(inp)
+    var, sys_var = _variances(inp.image, inp.lit_stats, inp.shadow_stats, mean, inp.band,
+                              math.exp(mean.log_ratio), no_sun)
+    const = _interval(mean.log_ratio, var + sys_var, mean.dof, confidence)[1]
+    if not (confounded or const[0] <= no_sun):
+        return se, ci, se_stat, ci_stat, False
+    const_stat = _interval(mean.log_ratio, var, mean.dof, confidence)[1]
+    new, new_stat = ((min(a[0], b[0]), max(a[1], b[1])) for a, b in ((ci, const), (ci_stat, const_stat)))
+    if new == tuple(ci) and new_stat == tuple(ci_stat):
+        return se, ci, se_stat, ci_stat, False
+    q = t_quantile(confidence, result.dof)  # the interval's half-width in log units, as an se
+    return math.log(new[1] / new[0]) / (2 * q), new, math.log(new_stat[1] / new_stat[0]) / (2 * q), \
+        new_stat, True
+
+
 def _quantisation_var(image, ls, ss):
     """Variance of log r from integer coding that noise does not dither (8-bit files).
 
@@ -270,15 +295,19 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     var, sys_var = _variances(image, ls, ss, result, bnd, ratio, no_sun)
     se, ci = _interval(result.log_ratio, var + sys_var, result.dof, confidence)
     se_stat, ci_stat = _interval(result.log_ratio, var, result.dof, confidence)
+    widened = False
+    if est.models_gradient:  # a fitted gradient never manufactures a sun signal
+        se, ci, se_stat, ci_stat, widened = _with_constant_model(inp, result, no_sun, confidence,
+                                                                 (se, ci, se_stat, ci_stat))
     channels = _channel_ratios(image, ls, ss, result, confidence)
     snr = ss.level / ss.noise_sigma if ss.noise_sigma > 0 else float("inf")
     tex_l, tex_s = texture(lc), texture(sc)
     flags = measurement_flags(image, ls, ss, result, ci, snr, tex_l, tex_s, no_sun, est,
                               excluded_clipped)
     flags += colour_flags(image, bnd, ratio, channels, no_sun, lit)
-    surface = same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun)
-    flags += surface_flags(surface)
+    flags += surface_flags(surface := same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun))
     flags += illumination_flags(illum, est, result.log_ratio)
+    flags += gradient_confounded(illum, widened) if est.models_gradient else []
     if est.cancels_albedo:
         flags += method_disagreement(result, estimators.estimate_mean(inp))
     return RatioMeasurement(
