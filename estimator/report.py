@@ -189,8 +189,11 @@ def _image_panel(ax_img, result):
     sat = img.saturated
     if s > 1:
         sat = np.repeat(np.repeat(sat, s, axis=0), s, axis=1)
+    left_out = m.n_lit_saturated + m.n_shadow_saturated  # those in the regions; others are not used
     _mark_pixels(ax_img, sat, (0, sat.shape[1], sat.shape[0], 0), COLORS["clipped"],
-                 f"clipped ({int(img.saturated.sum())} px, left out)", "excluded-clipped")
+                 f"clipped ({int(img.saturated.sum())} px; "
+                 + (f"{left_out} in the regions, left out)" if left_out else "none in the regions)"),
+                 "excluded-clipped")
     if auto:
         lab = result.auto.labels
         band = np.kron(lab == 3, np.ones((result.auto.block * s,) * 2, bool))
@@ -224,7 +227,13 @@ def _segmentation_panel(ax_seg, a, s):
 def _histogram_panel(ax_hist, img, result, m):
     """Histograms of log values of both regions: the ratio is their gap."""
     lv, sv = _region_sample(img, result.lit), _region_sample(img, result.shadow, seed=1)
-    chan = "green channel" if img.is_mosaic else "luminance"
+    band = "combined" if m.band is None or m.band.fallback else m.band.name
+    green = [c.ratio for c in m.channels if c.channel == "G"]
+    # a mosaic's histogram is of its green pixels: the title gives their ratio, then the band's
+    chan, shown = ("green channel", green[0]) if img.is_mosaic and green else (band, m.ratio)
+    gap = f"log10 r = {math.log10(shown):.4f} ({chan})" if shown > 0 else f"r = {shown:.4g} ({chan})"
+    if shown is not m.ratio:
+        gap += f"; {band}: {math.log10(m.ratio):.4f}" if m.ratio > 0 else f"; {band}: r = {m.ratio:.4g}"
     both = np.log10(np.concatenate([lv, sv])) if lv.size and sv.size else np.array([0.0])
     bins = np.linspace(both.min(), both.max() + 1e-9, 120)
     for v, key, name in ((lv, "lit", "lit"), (sv, "shadow", "shadow")):
@@ -236,7 +245,7 @@ def _histogram_panel(ax_hist, img, result, m):
     ax_hist.plot([], [], color="0.3", ls="--", label="median")
     ax_hist.set_xlabel(f"log10 value ({chan}; 1.0 = white level)")
     ax_hist.set_ylabel("pixels per bin")
-    ax_hist.set_title(f"region values: the ratio is their gap\nlog10 r = {math.log10(m.ratio):.4f}")
+    ax_hist.set_title(f"region values: the ratio is their gap\n{gap}")
     ax_hist.legend(fontsize=8)
 
 
@@ -246,7 +255,7 @@ def _ratio_panel(ax_ratio, m, truth):
     A clear day gives R > G > B: the sun is yellower than the sky, which is why
     the band, not any channel, is the ratio the solver needs.
     """
-    band = m.band.name if m.band is not None else "combined"
+    band = "combined" if m.band is None or m.band.fallback else m.band.name  # not luminance
     names = [c.channel for c in m.channels] + [band]
     vals = [c.ratio for c in m.channels] + [m.ratio]
     los = [c.ratio_ci[0] for c in m.channels] + [m.ratio_ci[0]]

@@ -255,3 +255,60 @@ def test_exr_flat_for_a_raw_photo_does_not_say_omit_mode(tmp_path, good, capsys)
                           "--vignetting", "flat", "--flat", tmp_path / "flat.exr"], capsys)
     refused(code, out, err, "the flat frame must be a camera RAW or DNG")
     assert "--mode" not in err
+
+
+# ------------------------------------------------------ 23: messages that say what is so
+def test_band_without_a_colour_matrix_is_not_called_luminance(good):
+    import dataclasses
+    import io
+
+    from estimator.cli import command
+    from estimator.colour.bands import Band
+    from estimator.pipeline import measure_photo
+    res = measure_photo(str(good / "ok.dng"), regions_file=str(good / "ok.json"))
+    fallback = Band("luminance", None, "no colour matrix: inverse-variance channel combination",
+                    None, True)
+    res = dataclasses.replace(res, measurement=dataclasses.replace(res.measurement, band=fallback))
+    out = io.StringIO()
+    command._print_measurement(res, out)
+    line = [x for x in out.getvalue().splitlines() if x.startswith("band:")][0]
+    assert line.split(None, 1)[1].startswith("channels, not luminance (no colour matrix")
+
+
+@pytest.mark.parametrize("source, text", [
+    ("the file's chromaticities", "Y from the file's chromaticities"),
+    ("LibRaw's colour table for this camera", "Y from LibRaw's colour table for this camera"),
+    ("DNG ColorMatrix1", "Y from the DNG ColorMatrix1"),
+    (None, "Y from the colour matrix"),
+])
+def test_band_source_reads_as_english(source, text):
+    import numpy as np
+
+    from estimator.colour.bands import rgb_weights
+    from estimator.io.image import Metadata
+    md = Metadata(xyz_to_camera=np.eye(3), color_matrix_source=source)
+    assert rgb_weights("luminance", md)[1] == text
+
+
+def test_bare_command_says_so_on_stderr(tmp_path):
+    code, out, err = sunangle(cwd=tmp_path)
+    assert code == 2 and "usage: sunangle" in out
+    assert len(err.strip().splitlines()) == 1 and "no command given" in err, err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--lit", "-10,0,5,5", "--shadow", "40,0,60,60"], 'lit region {"rect": [-10, 0, 5, 5]}'),
+    (["--lit", "0,0,30,30", "--shadow", "-1,0,60,60"], "shadow region"),
+])
+def test_negative_rectangle_is_read_as_a_value(good, capsys, argv, needle):
+    code, out, err = run(["measure", good / "ok.dng", *argv], capsys)
+    refused(code, out, err, needle)
+    assert "expected one argument" not in err
+
+
+def test_libraw_message_is_text_not_bytes():
+    import rawpy
+
+    from estimator.io.decode import _rawpy_error
+    msg = str(_rawpy_error("x.nef", rawpy.LibRawIOError(b"Input/output error")))
+    assert msg.endswith("(LibRawIOError: Input/output error)") and "b'" not in msg

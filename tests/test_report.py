@@ -1,7 +1,6 @@
 """Report figures: contents through the Figure object, valid files, safe writes."""
 
 import io
-from pathlib import Path
 
 import pytest
 
@@ -84,8 +83,8 @@ def test_overwrite_needs_force(tmp_path, hard_result):
 def test_failed_write_leaves_no_partial_file(tmp_path, hard_result, monkeypatch):
     fig = measurement_figure(hard_result)
 
-    def broken(path, **kw):
-        Path(path).write_bytes(b"half a figure")
+    def broken(target, **kw):  # the figure is rendered into memory, then written
+        target.write(b"half a figure")
         raise OSError("disk full")
 
     monkeypatch.setattr(fig, "savefig", broken)
@@ -149,3 +148,33 @@ def test_figures_draw_off_screen_unless_the_session_chose_a_backend():
     assert _backend_after_pyplot("matplotlib.use('template'); import matplotlib.pyplot",
                                  {}) == "template"
     assert _backend_after_pyplot("pass", {"MPLBACKEND": "template"}) == "template"
+
+
+def test_clipped_legend_counts_what_the_regions_left_out(tmp_path):
+    """Clipped pixels only outside the regions: none were left out of the measurement."""
+    from estimator.synth import scenes as synth
+    scene = synth.render_scene(synth.SceneSpec(width=96, height=64), synth.CameraSpec())
+    counts = scene.counts.copy()
+    counts[:2, :2] = scene.camera.white_level  # a clipped corner, outside both regions
+    (tmp_path / "c.dng").write_bytes(synth.dng_bytes(counts, scene.camera))
+    import json
+    (tmp_path / "c.json").write_text(json.dumps(scene.regions))
+    res = measure_photo(str(tmp_path / "c.dng"), regions_file=str(tmp_path / "c.json"))
+    labels = [t.get_text() for t in measurement_figure(res).axes[0].get_legend().get_texts()]
+    assert "clipped (4 px; none in the regions)" in labels, labels
+
+
+def test_clipped_legend_with_clipped_pixels_in_the_regions(hard_result):
+    m = hard_result.measurement
+    n = m.n_lit_saturated + m.n_shadow_saturated
+    labels = [t.get_text() for t in measurement_figure(hard_result).axes[0].get_legend().get_texts()]
+    assert any(x.endswith(f"; {n} in the regions, left out)") for x in labels), labels
+
+
+def test_histogram_title_gives_the_green_channels_ratio_then_the_bands(hard_result):
+    import math
+    m = hard_result.measurement
+    green = [c.ratio for c in m.channels if c.channel == "G"][0]
+    ax = [a for a in measurement_figure(hard_result).axes if "their gap" in a.get_title()][0]
+    assert ax.get_title().splitlines()[1] == (f"log10 r = {math.log10(green):.4f} (green channel); "
+                                             f"luminance: {math.log10(m.ratio):.4f}")

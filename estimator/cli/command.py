@@ -18,6 +18,7 @@ import errno
 import io
 import math
 import os
+import re
 import sys
 import warnings
 
@@ -369,7 +370,8 @@ def _print_measurement(res, out):
     if m.band is not None:
         extra = (f"; +/-{100 * m.band.systematic:g}% systematic in the interval"
                  if m.band.systematic else "")
-        print(f"band:              {m.band.name} ({m.band.source}{extra})", file=out)
+        name = "channels, not luminance" if m.band.fallback else m.band.name  # what it is
+        print(f"band:              {name} ({m.band.source}{extra})", file=out)
     if res.vignetting != "none":
         print(f"vignetting:        {res.vignetting}", file=out)
     if res.geometry is not None:
@@ -564,15 +566,30 @@ def _os_error(exc):
     return f"{where}{exc.strerror or exc}"
 
 
+def _glue_negative_values(argv):
+    """``--lit -10,0,5,5`` -> ``--lit=-10,0,5,5``: argparse reads a value that starts with '-'
+    and is not a plain number as an option ("expected one argument"); a list of numbers after
+    an option is its value, and its own check then says what is wrong with it."""
+    out = list(argv)
+    for i in range(1, len(out)):
+        prev = out[i - 1]
+        if (prev is not None and prev.startswith("--") and "=" not in prev and prev != "--"
+                and re.fullmatch(r"-[0-9.][0-9.eE+-]*(,[0-9.eE+-]*)+", out[i])):
+            out[i - 1], out[i] = f"{prev}={out[i]}", None
+    return [a for a in out if a is not None]
+
+
 def main(argv=None, out=None):
     """Run the CLI; return the exit code. Errors are one line on stderr, never a traceback."""
     out = out or sys.stdout
     command = "sunangle"
     try:
-        argv = sys.argv[1:] if argv is None else list(argv)
+        argv = _glue_negative_values(sys.argv[1:] if argv is None else list(argv))
         args = build_parser(argv[0] if argv and argv[0] in COMMANDS else None).parse_args(argv)
         if not args.command:
             build_parser().print_help(out)
+            _say("sunangle: error: no command given: choose one of the commands above "
+                 "(sunangle COMMAND --help shows its options)")
             return EXIT_BAD_INPUT
         command = f"sunangle {args.command}"
         if MAX_PIXELS_PROBLEM and args.command in DECODING_COMMANDS:

@@ -96,8 +96,9 @@ def rgb_weights(band, metadata):
     m = _matrix(metadata)
     if m is None:
         return _BAYER_MIX, "no colour matrix: v0.1 channel mix", None, True
-    return (tuple(float(v) for v in luminance_weights(m)),
-            f"Y from the {metadata.color_matrix_source or 'colour matrix'}", m, False)
+    src = metadata.color_matrix_source or "colour matrix"
+    the = "" if src.startswith("the ") or src.split()[0].endswith("'s") else "the "  # no "the the"
+    return tuple(float(v) for v in luminance_weights(m)), f"Y from {the}{src}", m, False
 
 
 def band_for_mosaic(image, band):

@@ -104,10 +104,13 @@ def _rawpy_error(path, exc):
         return UnsupportedFormatError(
             f"{path}: LibRaw does not recognise this file as a camera RAW "
             f"({exc.__class__.__name__}); is it corrupt or another format?")
+    # rawpy's messages are bytes (b'Input/output error'): shown as text
+    text = "; ".join(a.decode("utf-8", "replace") if isinstance(a, bytes) else str(a)
+                     for a in exc.args) or exc.__class__.__name__
     if isinstance(exc, (rawpy.LibRawIOError, rawpy.LibRawDataError)):
         return DecodeError(f"{path}: the RAW data are truncated or corrupt "
-                           f"({exc.__class__.__name__}: {exc})")
-    return DecodeError(f"{path}: LibRaw could not decode the file ({exc.__class__.__name__}: {exc})")
+                           f"({exc.__class__.__name__}: {text})")
+    return DecodeError(f"{path}: LibRaw could not decode the file ({exc.__class__.__name__}: {text})")
 
 
 def _check_pixel_budget(path, width, height, channels=1):
