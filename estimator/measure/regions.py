@@ -308,6 +308,11 @@ def check_geometry(geometry):
         raise RegionError(f"geometry must be an object like {example}, got {_short(geometry)}")
     for side, spec in geometry.items():
         where = f"geometry of the {side} patch"
+        if side == "extent" and isinstance(spec, dict) and set(spec) <= {"lit", "shadow"} and all(
+                isinstance(e, list) and len(e) == 2 for e in spec.values()):
+            for c in (c for e in spec.values() for c in e):  # the patches' size [m], area means
+                _length(c, "geometry extent")
+            continue
         if side not in ("lit", "shadow"):
             raise RegionError(f"geometry key {side!r}: expected lit or shadow, e.g. {example}")
         (kind, v), = spec.items() if isinstance(spec, dict) and len(spec) == 1 else [(None, 0)]

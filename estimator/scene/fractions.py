@@ -42,17 +42,19 @@ class GeometryFractions:
     alternatives: tuple = ()
 
 
-def _side(spec, side, sky, zs, az):
-    """(F, V, why) of one side."""
+def _side(spec, side, sky, zs, az, extent=None):
+    """(F, V, why) of one side (area means over `extent` [m] when given)."""
     (kind, v), = spec.items()
     if kind == "sky_view":
         return float(v), float(v), "given" + ("" if sky == "uniform" else " V, taken as F")
-    if sky == "uniform" and kind in ("wall", "canyon", "boxes"):
+    if sky == "uniform" and kind in ("wall", "canyon", "boxes") and extent is None:
         val, why = sky_view_from_geometry(spec)
         return val, val, why
-    got = sky_fraction(spec, side, sky, zs, az)
+    got = sky_fraction(spec, side, sky, zs, az, extent=extent)
     why = describe(spec) + ("" if got.sun_hidden or side == "lit" else
                             " (it does not hide the sun from this patch: check the geometry)")
+    if extent is not None:
+        why += f", mean over {extent[0]:.3g} x {extent[1]:.3g} m"
     return got.fraction, got.view_factor, why
 
 
@@ -62,7 +64,9 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
     Parameters
     ----------
     geometry : dict
-        ``{"lit": {kind: ...}, "shadow": {kind: ...}}`` (either side may be absent).
+        ``{"lit": {kind: ...}, "shadow": {kind: ...}}`` (either side may be absent), and
+        optionally ``"extent": {"lit": [w, l], "shadow": [w, l]}``: the patches' size east-west
+        and north-south [m], for area means.
     sky : str
         ``uniform``, ``clear`` or ``cie:N``.
     sun_zenith_rad, sun_azimuth_rad : float or None
@@ -86,13 +90,14 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
     zs = 0.0 if sun_zenith_rad is None else float(sun_zenith_rad)
     az = 0.0 if sun_azimuth_rad is None else float(sun_azimuth_rad)
     out, whys = {}, []
+    extent = geometry.get("extent", {})
     for s in sides:
-        f, v, why = _side(geometry[s], s, parsed, zs, az)
+        f, v, why = _side(geometry[s], s, parsed, zs, az, extent.get(s))
         out[s] = (f, v)
         whys.append(f"{s}: {why}")
     alts = ()
     if str(sky).strip().lower() == "clear" and placed:
-        alts = tuple(tuple(_side(geometry[s], s, t, zs, az)[0] if s in out else 1.0
+        alts = tuple(tuple(_side(geometry[s], s, t, zs, az, extent.get(s))[0] if s in out else 1.0
                            for s in ("lit", "shadow")) for t in CLEAR_TYPES if t != parsed)
     label = sky_label(parsed) + (" with types 11-13 in the interval" if alts else "")
     src = ("from the regions file's geometry: " + ", ".join(whys) + f"; {label}"

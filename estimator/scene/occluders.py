@@ -13,6 +13,7 @@ shadow patch (which it shades), away from it for the lit patch.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass
@@ -151,18 +152,36 @@ def placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad):
     raise InputValueError(f"no placement for geometry kind {kind!r}")
 
 
-def blocked_mask(spec, side, dirs, sun_zenith_rad=0.0, sun_azimuth_rad=0.0):
-    """The blocked mask of a side's geometry entry over directions ``dirs = (dx, dy, dz)``."""
+def _nearer(distance, azimuth_rad, ox, oy):
+    """A wall's distance seen from (ox, oy) instead of the origin (0 once the point is at it)."""
+    return max(distance - (ox * math.sin(azimuth_rad) + oy * math.cos(azimuth_rad)), 0.0)
+
+
+def blocked_mask(spec, side, dirs, sun_zenith_rad=0.0, sun_azimuth_rad=0.0, offset=(0.0, 0.0)):
+    """The blocked mask of a side's geometry entry over directions ``dirs = (dx, dy, dz)``,
+    seen from the point `offset` (metres east, north) of the patch's centre."""
     (kind, v), = spec.items()
     dx, dy, dz = dirs
+    ox, oy = (float(c) for c in offset)
     if kind == "boxes":
-        return boxes_blocked(dx, dy, dz, v)
+        return boxes_blocked(dx, dy, dz, [(b[0] - ox, b[1] - ox, b[2] - oy, b[3] - oy, b[4]) for b in v])
     if kind == "canyon":
         az = _angle(v.get("azimuth"), sun_azimuth_rad if side == "shadow" else sun_azimuth_rad + math.pi)
-        return (wall_blocked(dx, dy, dz, float(v["height1"]), float(v["distance1"]), az)
-                | wall_blocked(dx, dy, dz, float(v["height2"]), float(v["distance2"]), az + math.pi))
+        d1 = _nearer(float(v["distance1"]), az, ox, oy)
+        d2 = _nearer(float(v["distance2"]), az + math.pi, ox, oy)
+        return (wall_blocked(dx, dy, dz, float(v["height1"]), d1, az)
+                | wall_blocked(dx, dy, dz, float(v["height2"]), d2, az + math.pi))
+    kw = placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad)
+    if kind == "wall":
+        kw["distance"] = _nearer(kw["distance"], kw["azimuth_rad"], ox, oy)
+    elif kind == "plate":
+        kw["x"], kw["y"] = kw["x"] - ox, kw["y"] - oy
+    elif ox or oy:  # a pole: its axis seen from the point
+        a = kw["azimuth_rad"]
+        cx, cy = kw["distance"] * math.sin(a) - ox, kw["distance"] * math.cos(a) - oy
+        kw["distance"], kw["azimuth_rad"] = math.hypot(cx, cy), math.atan2(cx, cy)
     fn = {"wall": wall_blocked, "pole": pole_blocked, "plate": plate_blocked}[kind]
-    return fn(dx, dy, dz, **placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad))
+    return fn(dx, dy, dz, **kw)
 
 
 def sun_hidden(spec, side, sun_zenith_rad, sun_azimuth_rad):
@@ -210,19 +229,19 @@ def _sky_total(sky, sun_zenith_rad):
     return float((w * lum).sum())
 
 
-@lru_cache(maxsize=16)
-def _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad):
+@lru_cache(maxsize=32)
+def _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad, grid, offset):
     """(rows, cols) of the fine grid's cells the geometry blocks."""
-    _, _, dx, dy, dz, _ = direction_grid()
+    _, _, dx, dy, dz, _ = direction_grid(*grid)
     return np.nonzero(blocked_mask(json.loads(spec_json), side, (dx, dy, dz), sun_zenith_rad,
-                                   sun_azimuth_rad))
+                                   sun_azimuth_rad, offset))
 
 
-@lru_cache(maxsize=64)
-def _fractions(spec_json, side, sky, sun_zenith_rad, sun_azimuth_rad):
+@lru_cache(maxsize=128)
+def _fractions(spec_json, side, sky, sun_zenith_rad, sun_azimuth_rad, grid, offset=(0.0, 0.0)):
     """(F, V): one minus the blocked cells' share; the luminance only where blocked."""
-    z, _, dx, dy, dz, w = direction_grid()
-    i, j = _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad)
+    z, _, dx, dy, dz, w = direction_grid(*grid)
+    i, j = _blocked_cells(spec_json, side, sun_zenith_rad, sun_azimuth_rad, grid, offset)
     wb = w[i, 0]
     v = 1.0 - float(wb.sum())
     if sky == "uniform":
@@ -232,7 +251,8 @@ def _fractions(spec_json, side, sky, sun_zenith_rad, sun_azimuth_rad):
     return 1.0 - float((wb * lum).sum()) / _sky_total(sky, sun_zenith_rad), v
 
 
-def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=0.0):
+def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=0.0,
+                 grid=(N_ZENITH, N_AZIMUTH), extent=None):
     """F and V of one side's geometry entry (``{"plate": {...}}`` etc.) under a sky.
 
     Parameters
@@ -245,6 +265,12 @@ def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=
         As :func:`estimator.scene.sky.parse_sky` returns it.
     sun_zenith_rad, sun_azimuth_rad : float
         The sun's position in the geometry's frame. [rad]
+    grid : (int, int)
+        Quadrature cells in zenith and azimuth.
+    extent : (float, float) or None
+        The patch's width (east-west) and length (north-south) [m]: F and V are its area
+        means (3 x 3 Gauss-Legendre points, each on the grid halved per axis); None: at the
+        patch's centre.
 
     Returns
     -------
@@ -252,8 +278,21 @@ def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=
     """
     key = json.dumps(spec, sort_keys=True)
     zs, az = float(sun_zenith_rad), float(sun_azimuth_rad) % (2 * math.pi)
-    f, v = _fractions(key, side, sky, zs, az)
+    if extent is None:
+        f, v = _fractions(key, side, sky, zs, az, tuple(grid))
+    else:
+        f = v = 0.0
+        coarse = (grid[0] // 2, grid[1] // 2)
+        for (ox, wx), (oy, wy) in itertools.product(_gauss(extent[0]), _gauss(extent[1])):
+            fp, vp = _fractions(key, side, sky, zs, az, coarse, (ox, oy))
+            f, v = f + wx * wy * fp, v + wx * wy * vp
     return SkyFraction(f, v, sun_hidden(spec, side, zs, az))
+
+
+def _gauss(length):
+    """3-point Gauss-Legendre offsets and weights over [-length/2, length/2]."""
+    h = float(length) / 2 * math.sqrt(0.6)
+    return ((-h, 5 / 18), (0.0, 8 / 18), (h, 5 / 18))
 
 
 def describe(spec):
