@@ -272,6 +272,35 @@ def decode_opcodes(lists, path=""):
     return gains, tuple(names)
 
 
+def _tile_points(a0, a1, tile, parity, offset, maps, shape, axis):
+    """Quadrature points (frame positions) and weights along one axis of each tile's pixels
+    a0 + parity + 2k: (n_tiles, 4) each. The pixels are split where the first map's points
+    fall between them (two pieces at most: a third merges into the second), each piece
+    giving its mean -+ its standard deviation, with half its share of the weight each."""
+    pix = np.arange(a0 + parity, a1, 2)
+    n_tiles = -(-(a1 - a0) // tile)
+    t = (pix - a0) // tile
+    slot = np.zeros(pix.size, np.int64)
+    if maps:
+        op = maps[0]
+        f = ((pix + offset + 0.5) / shape[axis] - op.origin[axis]) / op.spacing[axis]
+        seg = np.floor(np.clip(f, 0.0, op.gains.shape[axis] - 1)).astype(np.int64)
+        first = np.full(n_tiles, np.iinfo(np.int64).max)
+        np.minimum.at(first, t, seg)
+        slot = np.minimum(seg - first[t], 1)
+    key = t * 2 + slot
+    cnt = np.bincount(key, minlength=2 * n_tiles).astype(np.float64)
+    pos = (pix + offset).astype(np.float64)
+    mean = np.bincount(key, pos, 2 * n_tiles) / np.maximum(cnt, 1)
+    var = np.bincount(key, pos * pos, 2 * n_tiles) / np.maximum(cnt, 1) - mean * mean
+    sd = np.sqrt(np.maximum(var, 0.0))
+    mean = np.where(cnt > 0, mean, float(a0 + offset))
+    points = np.stack([mean - sd, mean + sd], 1).reshape(n_tiles, 4)
+    total = np.maximum(cnt.reshape(n_tiles, 2).sum(1), 1)[:, None]
+    weights = np.repeat(cnt.reshape(n_tiles, 2) / total / 2.0, 2, axis=1)
+    return points, weights
+
+
 def _bilinear_grid(op, rows, cols, shape):
     """A GainMap's gains (float64) at fractional pixel positions rows x cols."""
     g = op.gains[:, :, min(op.plane, op.gains.shape[2] - 1)].astype(np.float64)
@@ -352,36 +381,27 @@ class DngGain:
         ``1 / mean(1 / G)`` over those pixels: a tile's ``sum(v) / mean(1 / G)`` is
         ``sum(v G)`` when the scene is uniform within the tile (the recorded v then
         varies as 1 / G; ``mean(G)`` would be biased by var(G) / G^2, 5e-4 on a steep
-        synthetic map). The mean is taken at the four points centroid +- one standard
-        deviation of the pixels' positions along each axis (exact for a quadratic in
-        each axis); a scene edge across a tile leaves the covariance of v and G within
-        it (tested against the per-pixel path).
+        synthetic map). Along each axis a tile's pixels are split where a map point
+        falls between them (the bilinear map's kinks) into at most two pieces, and each
+        piece is represented by its mean +- its standard deviation: exact for a
+        quadratic on each piece. A scene edge across a tile leaves the covariance of v
+        and G within it (tested against the per-pixel path).
         """
         oy, ox = self.offset
-        cy, sy = self._moments(y0, y1, tile, p)
-        cx, sx = self._moments(x0, x1, tile, q)
-        rows = (np.stack([cy - sy, cy + sy], 1).ravel() + oy)
-        cols = (np.stack([cx - sx, cx + sx], 1).ravel() + ox)
-        g = np.ones((rows.size, cols.size))
+        maps = [op for op in self.ops if isinstance(op, GainMap)
+                and not ((y0 + p + oy - op.area[0]) % op.pitch[0])
+                and not ((x0 + q + ox - op.area[1]) % op.pitch[1])]  # this CFA cell's maps
+        py, wy = _tile_points(y0, y1, tile, p, oy, maps, self.frame, 0)
+        px, wx = _tile_points(x0, x1, tile, q, ox, maps, self.frame, 1)
+        g = np.ones((py.size, px.size))
+        for op in maps:
+            g *= _bilinear_grid(op, py.ravel(), px.ravel(), self.frame)
         for op in self.ops:
-            if isinstance(op, GainMap):
-                if (((y0 + p + oy - op.area[0]) % op.pitch[0])
-                        or ((x0 + q + ox - op.area[1]) % op.pitch[1])):
-                    continue  # a map of another CFA cell
-                g *= _bilinear_grid(op, rows, cols, self.frame)
-            else:
-                g *= op._gain(op._d2(rows, 0, self.frame)[:, None] + op._d2(cols, 1, self.frame)[None, :])
-        inv = (1.0 / g).reshape(cy.size, 2, cx.size, 2).mean(axis=(1, 3))
-        return 1.0 / inv
-
-    @staticmethod
-    def _moments(a0, a1, tile, parity):
-        """Mean and standard deviation of the positions a0 + parity + 2k in each tile of [a0, a1)."""
-        starts = np.arange(a0, a1, tile)
-        ends = np.minimum(starts + tile, a1)
-        first = starts + parity
-        n = np.maximum((ends - first + 1) // 2, 1)
-        return (first + (n - 1)).astype(np.float64), np.sqrt((n * n - 1) / 3.0)
+            if isinstance(op, FixVignetteRadial):
+                g *= op._gain(op._d2(py.ravel(), 0, self.frame)[:, None]
+                              + op._d2(px.ravel(), 1, self.frame)[None, :])
+        inv = (1.0 / g).reshape(py.shape[0], py.shape[1], px.shape[0], px.shape[1])
+        return 1.0 / np.einsum("ai,aibj,bj->ab", wy, inv, wx)
 
     def points(self, ys, xs):
         """G at scattered data pixels (float64)."""
