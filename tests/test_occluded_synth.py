@@ -99,3 +99,25 @@ def test_without_the_geometry_the_textbook_is_biased(tmp_path):
     r = _measure(img, side, 30, "mean", geometry=False, tmp=tmp_path)
     assert r["solid_angle_sr"] / truth - 1 > 0.03
     assert "the occluder hides only the sun" in r["model_reason"]
+
+
+def test_synth_cli_writes_a_real_occluder_scene_and_refuses_what_it_does_not_render(tmp_path):
+    out = tmp_path / "p.dng"
+    args = ["synth", "-o", str(out), "--occluder", "box", "--occluder-size", "0.4,0.8,1",
+            "--sun-zenith", "30", "--size", "320x240", "--ground-scale", "0.004", "--sky", "uniform"]
+    assert main(args, out=io.StringIO()) == 0
+    doc = json.loads((tmp_path / "p.json").read_text())
+    assert doc["occluder"]["kind"] == "box" and "boxes" in doc["geometry"]["shadow"]
+    assert doc["truth"]["sky_fraction_shadow"] == pytest.approx(doc["truth"]["sky_view_shadow"], rel=1e-9)
+    for extra in (["--sky-view-shadow", "0.8"], ["--occluder-size", "1"]):
+        assert _code([*args, "--force", *extra]) == 2
+    assert _code(["synth", "-o", str(tmp_path / "e.dng"), "--sky", "clear"]) == 2
+    assert not (tmp_path / "e.dng").exists()
+
+
+def _code(args):
+    """main's exit code for a usage error (returned, or raised by argparse)."""
+    try:
+        return main(args, out=io.StringIO())
+    except SystemExit as exc:
+        return exc.code

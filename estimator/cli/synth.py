@@ -17,6 +17,8 @@ from ..radiometry import cap_half_angle, sun_solid_angle
 from ..scene.sun import parse_utc_offset, sun_position
 from ..synth import scenes as synth
 from .args import DEG, K_TYPE, VIEW, UsageError, choice, integer, number, size_type
+from .synth_occluder import add_occluder_arguments
+from .synth_occluder import render as render_occluder_or_edge
 
 __all__ = ["add_synth_arguments", "synth_specs", "cmd_synth", "MAX_MEGAPIXELS"]
 
@@ -110,6 +112,7 @@ def add_synth_arguments(y):
     y.add_argument("--exif-utc-offset", metavar="+HH:MM",
                    help="the capture time's UTC offset written into the DNG (OffsetTimeOriginal)")
     _dng_variant_arguments(y)
+    add_occluder_arguments(y)
     y.add_argument("--force", action="store_true", help="overwrite existing files")
 
 
@@ -334,7 +337,7 @@ def cmd_synth(args, out):
         spec = replace(spec, lens=args.lens)
     variant, spec = _dng_variant(args, spec)
     command = "sunangle " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
-    scene = synth.render_scene(spec, cam)
+    scene = render_occluder_or_edge(args, spec, cam)
     flat = (flat_path, synth.flat_frame(scene)) if flat_path else None
     img, side = synth.write_scene(scene, args.output, force=args.force, command=command,
                                   exif=exif, flat=flat, dng=variant)
