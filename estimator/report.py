@@ -67,6 +67,21 @@ def _display_image(image, max_px=1200):
     return disp, extent
 
 
+def pixel_aspect(image):
+    """Width / height of a photo's pixels (LibRaw's pixel_aspect; 1 for other files): the
+    figures draw the frame with it, so that non-square pixels are not shown squashed."""
+    if image.path is None or image.source_format not in ("raw", "dng"):
+        return 1.0
+    try:
+        import rawpy  # lazy: the header only, as the decode read it
+
+        with rawpy.imread(image.path) as raw:
+            aspect = float(raw.sizes.pixel_aspect)
+    except Exception:  # noqa: BLE001 - the file changed since: drawn square rather than not at all
+        return 1.0
+    return aspect if math.isfinite(aspect) and aspect > 0 else 1.0
+
+
 def _outline(ax, wm, scale, color, gid, label):
     """Draw a region's outline in frame coordinates; tag it with `gid`."""
     import matplotlib.patches as mpatches
@@ -181,7 +196,8 @@ def _image_panel(ax_img, result):
     """The photo with its regions and the pixels left out."""
     img, m, auto = result.image, result.measurement, result.auto is not None
     disp, extent = _display_image(img)
-    ax_img.imshow(disp, cmap="gray", extent=extent, interpolation="nearest", vmin=0, vmax=1)
+    ax_img.imshow(disp, cmap="gray", extent=extent, interpolation="nearest", vmin=0, vmax=1,
+                  aspect=1.0 / pixel_aspect(img))  # a pixel twice as wide is drawn so
     s = img.scale
     _outline(ax_img, result.lit, s, COLORS["lit"], "region-lit", f"lit ({m.n_lit} px)")
     _outline(ax_img, result.shadow, s, COLORS["shadow"], "region-shadow",

@@ -312,3 +312,26 @@ def test_libraw_message_is_text_not_bytes():
     from estimator.io.decode import _rawpy_error
     msg = str(_rawpy_error("x.nef", rawpy.LibRawIOError(b"Input/output error")))
     assert msg.endswith("(LibRawIOError: Input/output error)") and "b'" not in msg
+
+
+@pytest.mark.parametrize("mode", ["rgb", "half"])
+def test_non_square_pixels_refused_from_the_header_in_demosaiced_modes(tmp_path, capsys,
+                                                                      monkeypatch, mode):
+    import rawpy
+
+    from nonsquare import nonsquare_dng
+
+    class NoDemosaic:  # a LibRaw handle whose demosaic fails the test
+        def __init__(self, raw):
+            self.raw = raw
+
+        def __getattr__(self, name):
+            return getattr(self.raw, name)
+
+        def postprocess(self, *a, **k):
+            raise AssertionError("demosaiced before the header was checked")
+    imread = rawpy.imread
+    monkeypatch.setattr(rawpy, "imread", lambda p: NoDemosaic(imread(p)))
+    path, side = nonsquare_dng(tmp_path)
+    refused(*run(["measure", path, "--regions", side, "--mode", mode], capsys),
+            "the pixels are not square (aspect 2)")

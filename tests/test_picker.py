@@ -451,3 +451,46 @@ def test_which_sessions_have_a_display(monkeypatch, backend, display, problem):
         monkeypatch.delenv("DISPLAY", raising=False)
     got = picker_view.display_problem()
     assert (got is None) if problem is None else (problem in got and got.startswith("no display"))
+
+
+def test_non_square_pixels_are_shown_with_their_aspect(tmp_path):
+    from nonsquare import nonsquare_dng
+    path, _ = nonsquare_dng(tmp_path, width=160, height=120)
+    view = agg_view(Picker(str(path), output=tmp_path / "r.json", auto=False))
+    assert view.ax.get_aspect() == 0.5
+
+
+def _fake_outcome(flag_names):
+    from types import SimpleNamespace as NS
+    flags = [NS(name=n, message="a message long enough to wrap over two lines of the panel")
+             for n in flag_names]
+    m = NS(n_lit=1000, n_shadow=1000, method="mean", ratio=5.0, confidence=0.95,
+           ratio_ci=(4.9, 5.1), flags=flags)
+    est = {"solid_angle_sr": 4.2e-5, "solid_angle_ci_sr": (4e-5, 4.4e-5),
+           "angular_diameter_deg": 0.42, "relative_to_sun": 0.62, "model": "textbook",
+           "luminance_ratio": 3e5}
+    return NS(result=NS(measurement=m, estimate=NS(to_dict=lambda: est), truth=None),
+              error=None, seconds=0.05)
+
+
+def test_panel_lines_fit_the_panel_width():
+    names = ["illumination_gradient", "ratio_near_one", "implausible_solid_angle",
+             "mixed_materials", "imprecise", "clipped"]
+    lines = panel_text(_fake_outcome(names), {"lit": 1, "shadow": 1})
+    assert max(len(x) for x in lines) <= 44, [x for x in lines if len(x) > 44]
+    joined = " ".join(x.strip() for x in lines if x.startswith(("flags", "      ")))
+    assert all(n in joined for n in names)  # every flag's name is still there
+
+
+def test_panel_text_stays_inside_its_box(photo, tmp_path, monkeypatch):
+    from estimator.picker import window
+    path, _, _ = photo
+    view = agg_view(Picker(path, output=tmp_path / "r.json", auto=False))
+    monkeypatch.setattr(window, "panel_text", lambda *a: ["x" * 44] * 34)
+    view.picker.auto_note = "no auto suggestion: " + "a reason in many words " * 10 + "the end"
+    view._update_panel()
+    fig = view.figure
+    fig.canvas.draw()
+    box, text = view.panel_ax.get_window_extent(), view.panel.get_window_extent()
+    assert box.x0 <= text.x0 and text.x1 <= box.x1 and box.y0 <= text.y0 and text.y1 <= box.y1
+    assert view.panel.get_text().endswith("the end")  # not cut at 120 characters

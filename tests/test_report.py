@@ -178,3 +178,12 @@ def test_histogram_title_gives_the_green_channels_ratio_then_the_bands(hard_resu
     ax = [a for a in measurement_figure(hard_result).axes if "their gap" in a.get_title()][0]
     assert ax.get_title().splitlines()[1] == (f"log10 r = {math.log10(green):.4f} (green channel); "
                                              f"luminance: {math.log10(m.ratio):.4f}")
+
+
+def test_non_square_pixels_are_drawn_with_their_aspect(tmp_path):
+    from nonsquare import nonsquare_dng
+    path, side = nonsquare_dng(tmp_path)
+    res = measure_photo(str(path), regions_file=str(side))
+    assert measurement_figure(res).axes[0].get_aspect() == 0.5  # y unit half the x unit
+    square = measure_photo(sample_path("textbook.dng"), regions_file=sample_path("textbook.json"))
+    assert measurement_figure(square).axes[0].get_aspect() == 1.0

@@ -145,6 +145,10 @@ def _load_raw(path, mode, band="luminance"):
             # the counts are a view into LibRaw's buffer: the view keeps the handle alive
             # (no copy), and the handle is never closed while the image lives
             return dng_attach(image, info, *extras, path)
+        if abs(raw.sizes.pixel_aspect - 1.0) > 1e-3:  # from the header, before the demosaic
+            raise DecodeError(f"{path}: the pixels are not square (aspect "
+                              f"{raw.sizes.pixel_aspect:.4g}): {mode} mode would stretch the frame; "
+                              "use --mode mosaic")
         params = dict(gamma=(1, 1), no_auto_bright=True, output_bps=16, user_wb=[1.0] * 4,
                       output_color=rawpy.ColorSpace.raw, adjust_maximum_thr=0.0, user_flip=0,
                       highlight_mode=rawpy.HighlightMode.Clip, half_size=(mode == "half"))

@@ -278,7 +278,8 @@ def panel_text(outcome, counts=None, width=44, max_flag_lines=3):
         lines += [f"truth        ratio {float(truth['ratio']):.4g} ({100 * err:+.2f}%)",
                   f"             {float(truth['solid_angle_sr']):.4g} sr (from the sidecar)"]
     flags = list({f.name: f for f in m.flags}.values())
-    lines.append("flags        " + (", ".join(f.name for f in flags) if flags else "none"))
+    lines += textwrap.wrap("flags        " + (", ".join(f.name for f in flags) if flags else "none"),
+                           width, subsequent_indent=" " * 13)  # the panel is `width` wide
     for f in flags:
         wrapped = textwrap.wrap(f"{f.name}: {f.message}", width - 2)
         lines += ["  " + t for t in wrapped[:max_flag_lines]]

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import sys
+import textwrap
 
 import numpy as np
 
 from ..errors import EstimatorError
-from ..report import COLORS
+from ..report import COLORS, pixel_aspect
 from .live import encode_preview, panel_text
 from .state import KINDS, Picker, orient_array, to_display, to_sensor
 
@@ -71,6 +72,11 @@ def display_problem():
     if backend in NON_INTERACTIVE:
         return f"no display (matplotlib's backend {backend} is not interactive)"
     return None
+
+
+#: Characters across and lines down the live panel that fit at 10 pt (its axes: 0.335 x 0.49
+#: of a 13 x 7.5 in figure; a monospace character 0.6 of the size wide, lines 1.2 apart).
+PANEL_WIDTH, PANEL_LINES = 44, 21
 
 
 class PickerView:
@@ -156,6 +162,8 @@ class PickerView:
         self.clipped_image = self.ax.imshow(orient_array(overlay, flip), extent=ext,
                                             interpolation="nearest", visible=False)
         self.n_clipped_blocks = int(np.count_nonzero(prev.clipped))
+        aspect = pixel_aspect(p.session.image)  # display y/x scale: 90-degree flips swap the axes
+        self.ax.set_aspect(aspect if flip in (5, 6) else 1.0 / aspect)
         self._home()
 
     def _home(self):
@@ -220,8 +228,10 @@ class PickerView:
         p = self.picker
         lines = ["LIVE RESULT", ""] + panel_text(p.outcome, p.state.counts())
         if p.auto_note:
-            lines += ["", p.auto_note[:120]]
+            lines += [""] + textwrap.wrap(p.auto_note, PANEL_WIDTH)
         self.panel.set_text("\n".join(lines))
+        # every line inside the panel: a smaller font when there are more than fit at 10 pt
+        self.panel.set_fontsize(min(10.0, 10.0 * PANEL_LINES / max(len(lines), 1)))
         self.panel.set_color("#222222" if p.outcome.result is not None else COLORS["clipped"])
 
     def _update_controls(self):
