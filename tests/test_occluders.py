@@ -132,3 +132,28 @@ def test_lit_plate_needs_a_position():
         sky_fraction({"plate": {"width": 0.3, "length": 0.3, "height": 1.0}}, "lit")
     with pytest.raises(InputValueError, match="both x and y"):
         sky_fraction({"plate": {"width": 0.3, "length": 0.3, "height": 1.0, "x": 1}}, "shadow")
+
+
+@pytest.mark.parametrize("x, y, az", [(0.0, 0.0, 0.0), (0.7, -0.2, 0.5), (-3.0, 2.0, 2.0)])
+def test_plate_rows_shortcut_equals_every_direction(x, y, az):
+    from estimator.scene.occluders import plate_blocked
+    _, _, dx, dy, dz, _ = direction_grid(64, 128)
+    fast = plate_blocked(dx, dy, dz, 0.4, 0.9, 1.2, x, y, az)
+    full = plate_blocked(dx.ravel(), dy.ravel(), np.broadcast_to(dz, dx.shape).ravel(), 0.4, 0.9,
+                         1.2, x, y, az)
+    assert fast.any()
+    np.testing.assert_array_equal(fast.ravel(), full)
+
+
+def test_extent_gives_the_area_mean():
+    spec = {"plate": {"width": 1.0, "length": 1.0, "height": 1.0}}
+    got = sky_fraction(spec, "shadow", 12, 0.0, extent=(0.6, 0.4))
+    mid = (np.arange(12) + 0.5) / 12 - 0.5  # cell midpoints across the extent
+    pts = [(0.6 * ox, 0.4 * oy) for ox in mid for oy in mid]
+    # the same fraction at each point: the plate moved the other way, over the point
+    brute = np.mean([sky_fraction({"plate": {"width": 1.0, "length": 1.0, "height": 1.0,
+                                             "x": -ox, "y": -oy}}, "lit", 12, 0.0,
+                                  grid=(128, 256)).fraction for ox, oy in pts])
+    centre = sky_fraction(spec, "shadow", 12, 0.0).fraction
+    assert got.fraction == pytest.approx(brute, abs=1e-3)
+    assert got.fraction - centre > 5e-3  # the area mean sees more sky than the centre

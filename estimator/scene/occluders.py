@@ -65,11 +65,29 @@ def plate_blocked(dx, dy, dz, width, length, height, x=0.0, y=0.0, azimuth_rad=0
     """Rays from the origin that hit a horizontal width x length plate at `height`.
 
     The plate is centred at (x, y); its length runs along `azimuth_rad` (east of north).
+    On a direction grid (dz a column) only the rows of zenith angles the plate spans are
+    tested.
     """
+    ca, sa = math.cos(azimuth_rad), math.sin(azimuth_rad)
+    if np.ndim(dz) == 2 and np.shape(dz)[1] == 1 and np.ndim(dx) == 2:
+        u, v = abs(x * sa + y * ca), abs(x * ca - y * sa)  # the centre along and across
+        near = math.hypot(max(u - length / 2, 0.0), max(v - width / 2, 0.0))
+        far = math.hypot(u + length / 2, v + width / 2)
+        rows = np.flatnonzero((dz[:, 0] >= math.cos(math.atan2(far, height)) - 1e-12)
+                              & (dz[:, 0] <= math.cos(math.atan2(near, height)) + 1e-12))
+        out = np.zeros(np.broadcast(dx, dy, dz).shape, bool)
+        if rows.size:
+            lo, hi = rows[0], rows[-1] + 1  # zenith rows are sorted: one slice
+            out[lo:hi] = _plate_hits(dx[lo:hi], dy[lo:hi], dz[lo:hi], width, length, height,
+                                     x, y, ca, sa)
+        return out
+    return _plate_hits(dx, dy, dz, width, length, height, x, y, ca, sa)
+
+
+def _plate_hits(dx, dy, dz, width, length, height, x, y, ca, sa):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(dz > 0, height / dz, np.inf)
         px, py = t * dx - x, t * dy - y
-    ca, sa = math.cos(azimuth_rad), math.sin(azimuth_rad)
     along = px * sa + py * ca           # along the length axis
     across = px * ca - py * sa
     return (dz > 0) & (np.abs(along) <= length / 2) & (np.abs(across) <= width / 2)
