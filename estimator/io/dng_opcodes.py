@@ -215,21 +215,23 @@ class FixVignetteRadial:
 
     def values(self, rows, cols, shape):
         """(len(rows), len(cols)) float32 gains (pixel centres at index + 0.5, as the SDK)."""
-        dy, dx = self._d2(rows, 0, shape), self._d2(cols, 1, shape)
-        return self._gain(dy[:, None] + dx[None, :]).astype(np.float32)
+        dy, dx = self.r2_part(rows, 0, shape), self.r2_part(cols, 1, shape)
+        return self.radial_gain(dy[:, None] + dx[None, :]).astype(np.float32)
 
     def at(self, ys, xs, shape, plane=0):
         """Gains at scattered pixels (float64)."""
-        return self._gain(self._d2(ys, 0, shape) + self._d2(xs, 1, shape))
+        return self.radial_gain(self.r2_part(ys, 0, shape) + self.r2_part(xs, 1, shape))
 
-    def _d2(self, pix, axis, shape):
+    def r2_part(self, pix, axis, shape):
+        """The row (axis 0) or column part of r^2 at pixel positions `pix`."""
         h, w = shape
         cy, cx = self.center[1] * h, self.center[0] * w
         rmax = math.hypot(max(cy, h - cy), max(cx, w - cx))
         c = cy if axis == 0 else cx
         return ((np.asarray(pix, np.float64) + 0.5 - c) / rmax) ** 2
 
-    def _gain(self, r2):
+    def radial_gain(self, r2):
+        """G at squared normalised radii `r2`."""
         g = np.zeros_like(r2)
         for k in reversed(self.k):  # Horner in r^2
             g = (g + k) * r2
@@ -398,8 +400,8 @@ class DngGain:
             g *= _bilinear_grid(op, py.ravel(), px.ravel(), self.frame)
         for op in self.ops:
             if isinstance(op, FixVignetteRadial):
-                g *= op._gain(op._d2(py.ravel(), 0, self.frame)[:, None]
-                              + op._d2(px.ravel(), 1, self.frame)[None, :])
+                g *= op.radial_gain(op.r2_part(py.ravel(), 0, self.frame)[:, None]
+                                    + op.r2_part(px.ravel(), 1, self.frame)[None, :])
         inv = (1.0 / g).reshape(py.shape[0], py.shape[1], px.shape[0], px.shape[1])
         return 1.0 / np.einsum("ai,aibj,bj->ab", wy, inv, wx)
 
