@@ -335,3 +335,23 @@ def test_non_square_pixels_refused_from_the_header_in_demosaiced_modes(tmp_path,
     path, side = nonsquare_dng(tmp_path)
     refused(*run(["measure", path, "--regions", side, "--mode", mode], capsys),
             "the pixels are not square (aspect 2)")
+
+
+@pytest.mark.parametrize("small, failing, passing", [
+    (10, ["smaller class 1.1% of the image, need 2%"], ["standard deviations", "between"]),
+    (500, None, None),  # every criterion passes: no refusal
+])
+def test_auto_refusal_names_only_the_failed_criteria(small, failing, passing):
+    import numpy as np
+
+    from estimator.errors import SegmentationError
+    from estimator.measure import regions
+    rng = np.random.default_rng(0)
+    vals = np.concatenate([rng.normal(0.0, 0.3, 1000), rng.normal(5.0, 0.3, small)])
+    if failing is None:
+        regions._otsu_split(vals, 3.0, 0.1, 0.02)
+        return
+    with pytest.raises(SegmentationError) as exc:
+        regions._otsu_split(vals, 3.0, 0.1, 0.02)
+    assert all(f in str(exc.value) for f in failing), exc.value
+    assert not any(p in str(exc.value) for p in passing), exc.value

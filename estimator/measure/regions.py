@@ -622,13 +622,13 @@ def _otsu_split(vals, min_separation, max_valley, min_fraction):
     pooled = math.sqrt((lo.var() + hi.var()) / 2.0) if lo.size > 1 and hi.size > 1 else 0.0
     sep = (hi.mean() - lo.mean()) / pooled if pooled > 0 else float("inf")
     valley = float(np.mean(np.abs(vals - thr) < 0.1 * (hi.mean() - lo.mean()))) if hi.size else 1.0
-    if frac < min_fraction or not sep >= min_separation or valley > max_valley:
-        raise SegmentationError(
-            f"no clear lit/shadow structure (classes {sep:.2f} standard deviations apart, need "
-            f"{min_separation}; {100 * valley:.1f}% of the image between them, at most "
-            f"{100 * max_valley:.0f}%; smaller class {100 * frac:.1f}%): give --lit and "
-            "--shadow rectangles")
-
+    failed = [text for bad, text in (  # only the criteria that failed are named
+        (not sep >= min_separation, f"classes {sep:.2f} standard deviations apart, need {min_separation}"),
+        (valley > max_valley, f"{100 * valley:.1f}% of the image between them, at most {100 * max_valley:.0f}%"),
+        (frac < min_fraction, f"smaller class {100 * frac:.1f}% of the image, need {100 * min_fraction:g}%")) if bad]
+    if failed:
+        raise SegmentationError(f"no clear lit/shadow structure ({'; '.join(failed)}): give --lit and "
+                                "--shadow rectangles")
     return thr, sep
 
 
