@@ -20,8 +20,7 @@ from ..colour.spectral import interpolate_color_matrix, light_source_cct_k
 from ..constants import MAX_PIXELS, MAX_PIXELS_PROBLEM, OIIO_EXTENSIONS, RAW_EXTENSIONS
 from ..errors import DecodeError, NonLinearInputError, UnsupportedFormatError
 from ..stats.robust import MAD_TO_SD, median
-from .dng import attach as dng_attach
-from .dng import dng_info, linear_raw_image
+from .dng import attach_info, dng_info, linear_raw_image
 from .image import LinearImage, Linearity, Metadata
 from .prefetch import take as take_prefetched
 from .tiff_tags import read_tiff_tags
@@ -135,8 +134,7 @@ def _load_raw(path, mode, band="luminance"):
         raise DecodeError(f"{path}: cannot read the file ({exc.strerror or exc})") from None
     try:
         _check_pixel_budget(path, raw.sizes.raw_width, raw.sizes.raw_height)
-        info = dng_info(path) if path.lower().endswith(".dng") else None  # opcodes, deltas
-        if info is not None and info.linear_raw:
+        if (info := dng_info(path) if path.lower().endswith(".dng") else None) and info.linear_raw:
             return linear_raw_image(path, raw, info, mode, _raw_metadata(path, raw), lambda v, s, m:
                                     _single_channel(v, s, band, m), _rgb_preview)
         image, sat_tile, max_count = _mosaic_image(path, raw)
@@ -144,7 +142,7 @@ def _load_raw(path, mode, band="luminance"):
         if mode == "mosaic":
             # the counts are a view into LibRaw's buffer: the view keeps the handle alive
             # (no copy), and the handle is never closed while the image lives
-            return dng_attach(image, info, *extras, path)
+            return attach_info(image, info, *extras, path)
         if abs(raw.sizes.pixel_aspect - 1.0) > 1e-3:  # from the header, before the demosaic
             raise DecodeError(f"{path}: the pixels are not square (aspect "
                               f"{raw.sizes.pixel_aspect:.4g}): {mode} mode would stretch the frame; "
@@ -184,7 +182,7 @@ def _load_raw(path, mode, band="luminance"):
     lum, values_band = _single_channel(rgb, np.float32(1.0 / 65535), band, meta)
     if rgb.max() == 65535:
         sat |= (rgb == 65535).any(axis=-1)
-    return dng_attach(LinearImage.from_values(
+    return attach_info(LinearImage.from_values(
         lum, saturated=sat, path=path, source_format=fmt, mode=mode, scale=scale, frame_shape=shape,
         metadata=meta, values_band=values_band, rgb_preview=_rgb_preview(rgb, 1.0 / 65535)),
         info, *extras, path)

@@ -33,7 +33,7 @@ from .image import LinearImage
 from .tiff_tags import _IfdReader
 
 __all__ = ["DngInfo", "BlackDelta", "dng_info", "read_raw_ifd_tags",
-           "LINEAR_RAW", "attach", "linear_raw_image"]
+           "LINEAR_RAW", "attach_info", "linear_raw_image"]
 
 LINEAR_RAW = 34892
 
@@ -251,7 +251,7 @@ def linear_raw_image(path, raw, info, mode, metadata, single_channel, preview):
                                dng_opcodes=info.opcodes + ("PhotometricInterpretation LinearRaw",))
 
 
-def attach(image, info, sizes, raw_black, white, path):
+def attach_info(image, info, sizes, raw_black, white, path):
     """A decoded DNG's LinearImage with its black deltas applied and its gain opcodes attached
     (``dng_gain``, applied only when the pipeline asks) and named (``dng_opcodes``)."""
     if info is None:
