@@ -73,11 +73,14 @@ def render(layers, shape=(400, 600), seed=0, level=0.45, glints=0.0, shading=Non
             sig[i::2, j::2] = rgb[chan[i, j], i::2, j::2]
     dn = sig * (WHITE - BLACK)
     dn += rng.normal(0.0, 1.0, shape) * np.sqrt(dn / 2.0 + 9.0)  # 2 e-/DN, 3 DN read noise
-    if glints:
-        water = np.zeros(shape, bool)
-        for mask, material, _, _ in layers:
-            water |= mask & (material == "water")
-        dn[water & (rng.random(shape) < glints)] = WHITE
+    if glints:  # on water, or on the sunlit layers when there is none
+        wet = np.zeros(shape, bool)
+        for mask, material, light, _ in layers:
+            wet |= mask & (material == "water")
+        if not wet.any():
+            for mask, _, light, _ in layers:
+                wet |= mask & (light == "sun")
+        dn[wet & (rng.random(shape) < glints)] = WHITE
     counts = np.clip(np.rint(dn + BLACK), 0, WHITE).astype(np.uint16)
     md = Metadata(xyz_to_camera=tuple(map(tuple, _light()[2])),
                   color_matrix_source="the fitted Nikon D5100 matrix")
@@ -114,14 +117,16 @@ def two_materials(left="neutral 8 (.23 D)", right="dark skin", light="sun", shap
                    (cols(shape, w // 2, w), right, light, sd[1])], shape, seed)
 
 
-def sun_and_shade(material="neutral 5 (.70 D)", shape=(400, 600), seed=2, sd=0.05, gradient=0.0):
+def sun_and_shade(material="neutral 5 (.70 D)", shape=(400, 600), seed=2, sd=0.05, gradient=0.0,
+                  glints=0.0):
     """One surface, its left half in sun and its right half in shade (a real shadow edge),
-    the light falling off by `gradient` from the left edge to the right (uneven light)."""
+    the light falling off by `gradient` from the left edge to the right (uneven light);
+    `glints`: the fraction of sunlit pixels that are clipped highlights (a wet surface)."""
     w = shape[1]
     ramp = 1.0 - gradient * (np.arange(w) + 0.5) / w
     return render([(cols(shape, 0, w // 2), material, "sun", sd),
                    (cols(shape, w // 2, w), material, "shade", sd)], shape, seed,
-                  shading=np.broadcast_to(ramp, shape) if gradient else None)
+                  shading=np.broadcast_to(ramp, shape) if gradient else None, glints=glints)
 
 
 def write_dng(image, path):

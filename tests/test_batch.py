@@ -11,10 +11,11 @@ import time
 from pathlib import Path
 
 import pytest
+from batch_hold import held_batch, wait_for_rows
 
 from estimator.batch.results import COLUMNS, blank_row, normalize, read_results
-from estimator.batch.summary import P_CONSISTENT, combine
 from estimator.batch.run import BatchOptions, find_photos, measure_many, measure_row, run_batch
+from estimator.batch.summary import P_CONSISTENT, combine
 from estimator.cli.command import main
 from estimator.synth import scenes as synth
 
@@ -268,26 +269,6 @@ def test_resume_retries_errors_and_redoes_changed_photos(good, tmp_path):
     rows = {os.path.basename(r["path"]): r for r in read_results(out)}
     assert rows["p05.dng"]["mtime_ns"] == st.st_mtime_ns + 10**9
     assert main(["batch", str(folder), "-o", str(out), "--resume", "--method", "median"]) == 2
-
-
-HOLD = str(Path(__file__).with_name("batch_hold.py"))
-
-
-def held_batch(args, hold, name="p03.dng"):
-    """`sunangle batch ARGS` in a process where photo `name` waits while `hold` exists."""
-    Path(hold).write_text("held")
-    cmd = [sys.executable, HOLD, str(hold), name, "batch"] + [str(a) for a in args]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def wait_for_rows(out, n, timeout=30):
-    """Wait until RESULTS holds n rows (the header not counted)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if out.exists() and out.read_text().count("\n") >= 1 + n:
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"{out}: fewer than {n} rows after {timeout} s")
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])

@@ -86,6 +86,23 @@ def test_one_surface_in_sun_and_shade_passes(material, sd):
         assert q[0] > q[1] > q[2]  # daylight: the red ratio above the green, the blue below
 
 
+def test_specular_highlights_on_one_surface():
+    # a wet grey in sun and shade: 0.05% of the sunlit pixels are clipped glints, the surface
+    # itself at 0.45 of white with a 2% albedo spread: no texture reaches white
+    img = S.sun_and_shade(glints=0.0005)
+    m = measure_ratio(img, *_halves(img))
+    assert "different_surfaces" in m.flag_names
+    assert [r for r in m.surface.reasons if r.startswith("specular highlights in the lit region")]
+    with pytest.raises(SegmentationError, match="specular highlights"):
+        find_regions(img)
+    # a surface textured enough (albedo spread 0.2: 6 spreads reach white) clips without
+    # glints (the hard sample's 15% clipped lit region passes: test_bundled_samples_...)
+    lit, shadow = _halves(img)
+    bright = surface.same_surface(img, lit, shadow, region_tile_stats(img, lit, 16),
+                                  region_tile_stats(img, shadow, 16), 0.2, 0.2, lit_clipped=36)
+    assert bright.same
+
+
 def test_the_excess_ratios_are_the_spectral_truth():
     # sun and shade of one grey: q_c = (r_c - 1)/(r_Y - 1) with the rendered channel ratios
     # and Y through the photo's matrix (noise only: no texture)

@@ -186,7 +186,8 @@ def _sort_out(rows, allowed, z):
             used.append(e)
             paths.append(r["path"])
             n_allowed += bool(flags & set(allowed))
-    return used, paths, excluded, dict(kept_out.most_common()), n_allowed
+    by_count = sorted(kept_out.items(), key=lambda kv: (-kv[1], kv[0]))  # the most first
+    return used, paths, excluded, dict(by_count), n_allowed
 
 
 def combine(rows, allowed=()):

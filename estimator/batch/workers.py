@@ -12,8 +12,9 @@ killed and replaced, the photo behind it is sent to the next worker.
 Workers start with ``spawn`` (LibRaw handles do not survive ``fork``), with one
 BLAS/OpenMP thread each, and reuse their imports across photos. The command's own
 process never decodes, so there (``fork=True``) a worker is forked instead while
-the process has one Python thread: no import of its own (0.3-0.5 s on the machines
-here, a sixth of a 20-photo batch) and no OpenMP pool to inherit.
+the process has one Python thread and has not loaded LibRaw (rawpy): no import of its
+own (0.3-0.5 s on the machines here, a sixth of a 20-photo batch of 24 MP photos) and
+no OpenMP pool or LibRaw handle to inherit.
 """
 
 from __future__ import annotations
@@ -178,7 +179,10 @@ class _Pool:
         self.failed_starts = 0
 
     def start(self):
-        method = "fork" if self.fork and threading.active_count() == 1 else "spawn"
+        # fork only a process with one thread that never loaded LibRaw (its OpenMP pool and
+        # handles do not survive a fork): the command's own, not a library caller's after a decode
+        safe = threading.active_count() == 1 and "rawpy" not in sys.modules
+        method = "fork" if self.fork and safe else "spawn"
         ctx = multiprocessing.get_context(method)
         here, there = ctx.Pipe()
         proc = ctx.Process(target=_worker_main, args=(there, self.options, self.measure),

@@ -188,12 +188,15 @@ def _channel_ratios(image, ls, ss, result, confidence):
         for c in result.channels)
 
 
-def _with_constant_model(inp, result, no_sun, confidence, intervals):
+def _with_constant_model(inp, est, result, no_sun, confidence, intervals):
     """(se, ci, se_stat, ci_stat, widened): a gradient fit's `intervals` (the same four),
     widened to hold the constant model's (the region means') when the gradient cannot be
     told from the step (FIT_CONFOUNDED) or when the constant model cannot rule out 'no sun':
-    a fitted gradient never manufactures a sun signal the region means do not show."""
+    a fitted gradient never manufactures a sun signal the region means do not show.
+    Other methods' intervals are returned as they are."""
     se, ci, se_stat, ci_stat = intervals
+    if not est.models_gradient:
+        return se, ci, se_stat, ci_stat, False
     illum = inp.illumination
     confounded = (illum is not None and illum.surface != "constant"
                   and illum.step_confounding > FIT_CONFOUNDED)
@@ -295,17 +298,17 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     var, sys_var = _variances(image, ls, ss, result, bnd, ratio, no_sun)
     se, ci = _interval(result.log_ratio, var + sys_var, result.dof, confidence)
     se_stat, ci_stat = _interval(result.log_ratio, var, result.dof, confidence)
-    widened = False
-    if est.models_gradient:  # a fitted gradient never manufactures a sun signal
-        se, ci, se_stat, ci_stat, widened = _with_constant_model(inp, result, no_sun, confidence,
-                                                                 (se, ci, se_stat, ci_stat))
+    se, ci, se_stat, ci_stat, widened = _with_constant_model(inp, est, result, no_sun, confidence,
+                                                             (se, ci, se_stat, ci_stat))
     channels = _channel_ratios(image, ls, ss, result, confidence)
     snr = ss.level / ss.noise_sigma if ss.noise_sigma > 0 else float("inf")
     tex_l, tex_s = texture(lc), texture(sc)
     flags = measurement_flags(image, ls, ss, result, ci, snr, tex_l, tex_s, no_sun, est,
                               excluded_clipped)
     flags += colour_flags(image, bnd, ratio, channels, no_sun, lit)
-    flags += surface_flags(surface := same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun))
+    surface = same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun,
+                           lit_clipped=ls.n_saturated + excluded_clipped)
+    flags += surface_flags(surface)
     flags += illumination_flags(illum, est, result.log_ratio)
     flags += gradient_confounded(illum, widened) if est.models_gradient else []
     if est.cancels_albedo:

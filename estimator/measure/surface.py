@@ -1,7 +1,7 @@
 """Are the lit and shadow regions one surface in sun and in shade?
 
 The ratio is a solid angle only when the albedo cancels: the two regions must be one
-material, one in sun + sky and one in sky alone. Two tests read the tile statistics the
+material, one in sun + sky and one in sky alone. Three tests read the tile statistics the
 measurement already has (no pixel is read again):
 
 colour shift
@@ -13,6 +13,9 @@ colour shift
 texture
     One material has the same albedo spread between tiles in sun and in shade; sky or calm
     water beside a textured ground differ several times over.
+specular highlights
+    Clipped pixels in a lit region whose brightest channel sits far below white for its
+    texture are glints (water, glass, metal, a wet surface): a sheen the albedo does not cancel.
 
 The thresholds are looser than the flags of one surface (``channel_disagreement``,
 ``mixed_materials``): a coloured surface, or sunlit grass with its blades' shadows, must
@@ -46,6 +49,11 @@ SURFACE_TEXTURE_GAP = 0.08
 #: Smallest excess of the luminance ratio over the no-sun ratio for the colour test: below,
 #: q is noise over noise (and `ratio_near_one` speaks). [unitless]
 MIN_EXCESS = 0.05
+#: Specular highlights: clipped pixels (at least this fraction of the lit region) where the
+#: brightest channel's mean lies more than SPECULAR_SIGMAS albedo spreads (at least 0.02)
+#: below white, so that no texture of the surface reaches it: glints of water, glass, metal.
+SPECULAR_MIN_FRACTION = 1e-4
+SPECULAR_SIGMAS = 6.0
 #: A "lit" region this much darker than the shadow (log units, and 3 sd) is not in the sun.
 DARKER = 0.05
 #: Tile statistics correlate over a few tiles: the standard error of a region's colour
@@ -144,8 +152,21 @@ def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
     return (q, (lo - SURFACE_Q_MARGIN, hi + SURFACE_Q_MARGIN), sd), r_y, 0.0
 
 
+def _specular(lit_stats, texture_lit, n_clipped, n_lit):
+    """A reason when the lit region's clipped pixels can only be highlights, else None."""
+    if not n_clipped or n_clipped < SPECULAR_MIN_FRACTION * (n_clipped + n_lit):
+        return None
+    counts = lit_stats.counts.sum(axis=1)
+    top = float(np.max(lit_stats.sums.sum(axis=1)[counts > 0] / counts[counts > 0]))
+    if not 0 < top < math.exp(-SPECULAR_SIGMAS * max(texture_lit, 0.02)):
+        return None
+    return (f"specular highlights in the lit region ({n_clipped} clipped pixels, its brightest "
+            f"channel at {top:.2f} of white with an albedo spread of {texture_lit:.3f}): water, "
+            "glass, metal or a wet surface, whose sheen the albedo does not cancel")
+
+
 def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, texture_shadow,
-                 no_sun=1.0):
+                 no_sun=1.0, lit_clipped=0):
     """Whether two regions look like one surface in sun and in shade.
 
     Parameters
@@ -159,6 +180,8 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
         Albedo spread of each (:func:`estimator.measure.tiles.texture`).
     no_sun : float
         The ratio without sun, V_lit / V_shadow.
+    lit_clipped : int
+        Clipped pixels of (or next to) the lit region, left out of its statistics.
 
     Returns
     -------
@@ -172,6 +195,8 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
         reasons.append(f"the {smooth} region is {big / max(small, 1e-3):.0f}x smoother (albedo "
                        f"spread {texture_lit:.3f} lit, {texture_shadow:.3f} shadow): sky, water "
                        "or another material")
+    if spec := _specular(lit_stats, texture_lit, lit_clipped, int(lit_stats.counts.sum())):
+        reasons.append(spec)
     got = _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun)
     col, q, band = (got[0] if got else None), None, None
     if got and math.log(got[1] / no_sun) < -max(DARKER, 3 * got[2]):
@@ -218,4 +243,5 @@ def check_found(image, found, tile=16):
     t = found.tile_size(tile)
     lc, _ = coarsen(found.tile_stats(image, "lit", tile), t)
     sc, _ = coarsen(found.tile_stats(image, "shadow", tile), t)
-    return same_surface(image, found.lit, found.shadow, lc, sc, texture(lc), texture(sc))
+    return same_surface(image, found.lit, found.shadow, lc, sc, texture(lc), texture(sc),
+                        lit_clipped=found.n_clipped_blocks * found.block ** 2)
