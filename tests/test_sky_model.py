@@ -119,3 +119,28 @@ def test_cli_sky_option(tmp_path):
     with pytest.raises(SystemExit) as e:
         main(["measure", "x.dng", "--sky", "cie:16"], out=io.StringIO())
     assert e.value.code == 2
+
+
+def test_occluder_reflection_flag(tmp_path):
+    box = {"shadow": {"boxes": [[-0.2, 0.2, -1.1, -0.3, 1.0]]}}
+    _, r = _measure(tmp_path, "--sun-zenith", "30", "--sun-azimuth", "180", geometry=box)
+    assert "occluder_reflection" in r["flags"]
+    assert "albedo 0.2-0.6" in json.dumps(r["flag_messages"])
+    black = {"shadow": {"boxes": [[-0.2, 0.2, -1.1, -0.3, 1.0, 0.0]]}}
+    _, r = _measure(tmp_path, "--sun-zenith", "30", "--sun-azimuth", "180", geometry=black)
+    assert "occluder_reflection" not in r["flags"]
+    small = {"shadow": {"plate": {"width": 0.1, "length": 0.1, "height": 1.0}}}
+    _, r = _measure(tmp_path, "--sun-zenith", "0", geometry=small)
+    assert "occluder_reflection" not in r["flags"]
+
+
+def test_reflection_range_holds_the_path_traced_box():
+    """Issue 25: a 0.4 x 0.8 x 1 m box of albedo 0.5 at 30 deg made its shadow 13% brighter
+    (Mitsuba) and Omega -12.6%; the flag's range for albedo 0.5 holds both."""
+    from estimator.measure.flags import occluder_reflection
+    import re
+    (f,) = occluder_reflection(9.84, 0.84, 0.656, 0.19, albedo=0.5)
+    lo, hi = (float(v) for v in re.search(r"(\d+\.\d+)-(\d+\.\d+)% brighter", f.message).groups())
+    om_lo, om_hi = (float(v) for v in re.search(r"angle ([-+]\d+\.\d+)% to ([-+]\d+\.\d+)%",
+                                                f.message).groups())
+    assert lo <= 13 <= hi and om_lo <= -12.6 <= om_hi

@@ -22,6 +22,9 @@ from .synth_occluder import render as render_occluder_or_edge
 
 __all__ = ["add_synth_arguments", "synth_specs", "cmd_synth", "MAX_MEGAPIXELS"]
 
+#: The edge scene's ground scale when --ground-scale is not given (a real occluder's too). [m/px]
+EDGE_GROUND_SCALE = 0.003
+
 #: Largest synthetic image [megapixels] (synth's own limit: about 20 bytes per pixel to render).
 MAX_MEGAPIXELS = synth.MAX_SYNTH_PIXELS / 1e6
 
@@ -72,10 +75,12 @@ def add_synth_arguments(y):
     y.add_argument("--shadow-fraction", metavar="F",
                    type=number("the shadow fraction", 0, 1, lo_open=True, hi_open=True),
                    help="fraction of the image width in shadow, in (0, 1) (default 0.5)")
-    y.add_argument("--occluder-height", metavar="PX",
-                   type=number("the occluder height", 0, 1e6, unit="px", lo_open=True),
-                   help="height of the shadow-casting edge above the ground; sets the "
-                   "penumbra width (default 300) [px]")
+    y.add_argument("--occluder-height", metavar="M",
+                   type=number("the occluder height", 0, 1e4, unit="m", lo_open=True),
+                   help="height of the shadow-casting edge above the ground, in metres as "
+                   "measure takes it; with --ground-scale (default "
+                   f"{EDGE_GROUND_SCALE:g} m/px) it sets the penumbra width (default "
+                   f"{300 * EDGE_GROUND_SCALE:g} m = 300 px) [m]")
     y.add_argument("--vignetting", type=number("the vignetting", 0, 1, hi_open=True),
                    metavar="F", help="fractional fall-off at the corners, in [0, 1) (default 0)")
     y.add_argument("--gradient", type=number("the gradient", -1, 1, lo_open=True, hi_open=True),
@@ -193,7 +198,7 @@ def synth_specs(args):
         spec, width=w, height=h, solid_angle_sr=omega, luminance_ratio=k, sun_zenith_rad=zen,
         sky_view_lit=vl, sky_view_shadow=vs, texture=args.texture,
         texture_contrast=args.texture_contrast, texture_scale_px=args.texture_scale,
-        shadow_fraction=args.shadow_fraction, occluder_height_px=args.occluder_height,
+        shadow_fraction=args.shadow_fraction, occluder_height_px=_occluder_px(args),
         vignetting=args.vignetting, gradient=args.gradient, seed=args.seed,
         spectrum=args.spectrum or (None if args.preset else "daylight"),
         camera_model=args.camera_model, surface=args.surface, turbidity=args.turbidity,
@@ -213,6 +218,17 @@ def synth_specs(args):
     if args.noise:
         cam = replace(cam, gain_e_per_dn=noise[0])
     return spec, cam
+
+
+def _occluder_px(args):
+    """The edge's height in pixels of ground: --occluder-height [m] over the ground scale."""
+    scale = getattr(args, "ground_scale", None)
+    if args.occluder_height is None:
+        if scale is not None and getattr(args, "occluder", "edge") == "edge":
+            raise UsageError("--ground-scale turns the edge's --occluder-height [m] into pixels: "
+                             "give --occluder-height too, or drop it")
+        return None
+    return args.occluder_height / (scale or EDGE_GROUND_SCALE)
 
 
 def _refuse_ignored(args, spec):

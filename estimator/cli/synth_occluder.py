@@ -39,8 +39,8 @@ def add_occluder_arguments(y):
                    help="plate or box width (east-west), length (north-south) and height; a "
                    "wall's height alone (default 0.3,0.3,1 or 1) [m]")
     y.add_argument("--ground-scale", type=number("the ground scale", 0, 1, "m/px", lo_open=True),
-                   metavar="M_PER_PX", help="ground distance per pixel of a real-occluder scene "
-                   "(default 0.003) [m/px]")
+                   metavar="M_PER_PX", help="ground distance per pixel of a real-occluder scene, "
+                   "or of the edge's --occluder-height (default 0.003) [m/px]")
     y.add_argument("--sky", type=sky_type, metavar="SKY", help="sky of a real-occluder scene: "
                    "uniform, clear (CIE type 12; default) or cie:N")
     y.add_argument("--sun-azimuth", type=number("the sun azimuth", -360, 360, **DEG),
@@ -48,7 +48,7 @@ def add_occluder_arguments(y):
                    "(default 180: the shadow falls up the image) [deg]")
 
 
-_OWN = ("occluder_size", "ground_scale", "sky", "sun_azimuth")
+_OWN = ("occluder_size", "sky", "sun_azimuth")  # --ground-scale also scales the edge's height
 #: Options an occluder scene does not render, and what they are for.
 _NOT_RENDERED = (("sky_view_lit", "--sky-view-lit"), ("sky_view_shadow", "--sky-view-shadow"),
                  ("shadow_fraction", "--shadow-fraction"), ("occluder_height", "--occluder-height"),

@@ -21,7 +21,8 @@ __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "MIXED_TEXTURE_GAP", "DISAGREEMENT_MIN", "IMPRECISE",
            "measurement_flags", "illumination_flags", "method_disagreement", "imprecise",
            "FIT_CONFOUNDED", "gradient_confounded",
-           "implausible", "PLAUSIBLE_SUN_FACTOR"]
+           "implausible", "PLAUSIBLE_SUN_FACTOR",
+           "occluder_reflection", "REFLECTION_VIEW", "REFLECTION_FACE", "REFLECTION_ALBEDO"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
 #: fewer than 10 tiles the cluster variance has under 9 degrees of freedom.
@@ -283,6 +284,40 @@ def _implausible_checks(estimate, f):
     else:
         out.append("K (--luminance-ratio)")
     return out
+
+
+#: Share of the shadow's projected hemisphere an occluder may fill before its reflection is
+#: flagged (`occluder_reflection`): a card of a tenth of its height fills 0.3%, 0.3x fills 2.8%.
+REFLECTION_VIEW = 0.02
+#: Irradiance of the occluder's faces that the shadow sees, over the whole sky's horizontal
+#: irradiance (a shaded face lit by sky and sunlit ground; issue 25's path-traced box: ~0.9).
+REFLECTION_FACE = (0.5, 1.5)
+#: Albedos the bias range is given for when the geometry names none.
+REFLECTION_ALBEDO = (0.2, 0.6)
+
+
+def occluder_reflection(ratio, fraction_lit, fraction_shadow, occluder_view, albedo=None):
+    """`occluder_reflection` when a non-black occluder fills over REFLECTION_VIEW of the shadow's
+    view: its reflected light (not modelled) brightens the shadow and lowers the solid angle.
+
+    The shadow gains ``rho * E_face * (1 - V_s)``, E_face in REFLECTION_FACE x E_sky; the
+    ratio falls by that factor, and Omega ~ r F_s - F_l by ``r F_s eps / (1 + eps)``.
+    """
+    if not occluder_view > REFLECTION_VIEW or albedo == 0:
+        return []
+    rho = (albedo, albedo) if albedo is not None else REFLECTION_ALBEDO
+    eps = [a * e * occluder_view / fraction_shadow for a, e in zip(rho, REFLECTION_FACE)]
+    signal = ratio * fraction_shadow - fraction_lit
+    if not signal > 0:
+        return []
+    bias = [-(ratio * fraction_shadow * e / (1 + e)) / signal for e in eps]
+    which = f"albedo {albedo:g}" if albedo is not None else "albedo 0.2-0.6"
+    return [Flag("occluder_reflection",
+                 f"the occluder fills {100 * occluder_view:.1f}% of the shadow's view; light it "
+                 f"reflects into the shadow is not modelled: for {which} the shadow is "
+                 f"{100 * eps[0]:.1f}-{100 * eps[1]:.1f}% brighter and the solid angle "
+                 f"{100 * bias[1]:+.1f}% to {100 * bias[0]:+.1f}%; use a dark occluder, or "
+                 "give \"albedo\": 0 in its geometry if it is black")]
 
 
 def imprecise(estimate):

@@ -292,8 +292,8 @@ _GEOMETRY = {"wall": ("height", "distance"),
              "canyon": ("height1", "distance1", "height2", "distance2"),
              "plate": ("width", "length", "height"), "pole": ("diameter", "height", "distance")}
 #: Optional numbers of a kind (positions in metres east/north, azimuths in degrees; any sign).
-_GEOMETRY_OPTIONAL = {"wall": {"azimuth"}, "canyon": {"azimuth"}, "plate": {"x", "y", "azimuth"},
-                      "pole": {"azimuth"}}
+_GEOMETRY_OPTIONAL = {"wall": {"azimuth", "albedo"}, "canyon": {"azimuth", "albedo"},
+                      "plate": {"x", "y", "azimuth", "albedo"}, "pole": {"azimuth", "albedo"}}
 MAX_BOXES = 200
 
 
@@ -323,12 +323,14 @@ def check_geometry(geometry):
                                   f"with numbers (optionally {', '.join(sorted(extra))}), "
                                   f"got {_short(v)}")
             for k, c in v.items():
-                _length(c, f"{where}: {kind} {k}", signed=k in extra)
+                _length(c, f"{where}: {kind} {k}", signed=k in extra and k != "albedo")
+            if not 0 <= v.get("albedo", 0) <= 1:
+                raise RegionError(f"{where}: albedo must be in [0, 1], got {_short(v['albedo'])}")
         elif kind == "boxes":
             if (not isinstance(v, list) or not 0 < len(v) <= MAX_BOXES
-                    or not all(isinstance(b, list) and len(b) == 5 for b in v)):
+                    or not all(isinstance(b, list) and len(b) in (5, 6) for b in v)):
                 raise RegionError(f"{where}: boxes must be a list of 1 to {MAX_BOXES} "
-                                  f"[x0, x1, y0, y1, height] lists, got {_short(v)}")
+                                  f"[x0, x1, y0, y1, height(, albedo)] lists, got {_short(v)}")
             for c in (c for box in v for c in box):
                 _length(c, f"{where}: box value", signed=True)
         elif kind == "sky_view":

@@ -40,6 +40,8 @@ class GeometryFractions:
     source: str
     sky: str
     alternatives: tuple = ()
+    occluder_view: float = 0.0          # 1 - V of the shadow: what its occluder fills
+    occluder_albedo: float | None = None  # the geometry's albedo, None when not given
 
 
 def _side(spec, side, sky, zs, az, extent=None):
@@ -105,4 +107,14 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
            + ("" if sun_zenith_rad is not None or not placed else
               "; sun at zenith assumed for the occluder's placement"))
     lit, sh = out.get("lit", (None, None)), out.get("shadow", (None, None))
-    return GeometryFractions(lit[0], sh[0], lit[1], sh[1], src, label, alts)
+    view = 1.0 - sh[1] if "shadow" in placed else 0.0
+    return GeometryFractions(lit[0], sh[0], lit[1], sh[1], src, label, alts, view,
+                             _albedo(geometry["shadow"]) if view else None)
+
+
+def _albedo(spec):
+    """The albedo a side's geometry gives (boxes: their largest sixth number), else None."""
+    (kind, v), = spec.items()
+    if kind == "boxes":
+        return max(b[5] for b in v) if all(len(b) == 6 for b in v) else None
+    return v.get("albedo") if isinstance(v, dict) else None

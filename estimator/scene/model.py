@@ -94,6 +94,8 @@ class SceneModel:
     view_factor_lit: float | None = None   # V beside the F above, when a geometry gave both
     view_factor_shadow: float | None = None
     alternatives: tuple = ()               # (F_lit, F_shadow) of the other skies the interval spans
+    occluder_view: float = 0.0             # 1 - V_shadow from a geometry: what the occluder fills
+    occluder_albedo: float | None = None   # its albedo when the geometry gives one
 
     def to_dict(self):
         d = asdict(self)
@@ -411,5 +413,6 @@ def resolve_scene_model(image=None, scene=SceneInputs()):
         reason = m.reason if fr.sky == "uniform sky" else m.reason.replace(
             "sky view factors V_lit", "sky fractions F_lit").replace("V_shadow=", "F_shadow=")
         m = replace(m, reason=reason, sky=fr.sky, view_factor_lit=fr.view_lit,
-                    view_factor_shadow=fr.view_shadow, alternatives=fr.alternatives)
+                    view_factor_shadow=fr.view_shadow, alternatives=fr.alternatives,
+                    occluder_view=fr.occluder_view, occluder_albedo=fr.occluder_albedo)
     return m

@@ -121,7 +121,7 @@ def boxes_blocked(dx, dy, dz, boxes):
     """Rays that hit any of the boxes ``(x0, x1, y0, y1, height)`` standing on the ground."""
     blocked = np.zeros(np.broadcast(dx, dy, dz).shape, bool)
     for box in boxes:
-        x0, x1, y0, y1, h = (float(v) for v in box)
+        x0, x1, y0, y1, h = (float(v) for v in box[:5])  # a sixth number is the albedo
         if x1 <= x0 or y1 <= y0 or h <= 0:
             raise InputValueError(f"box {box!r} must have x0 < x1, y0 < y1 and height > 0")
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -182,7 +182,8 @@ def blocked_mask(spec, side, dirs, sun_zenith_rad=0.0, sun_azimuth_rad=0.0, offs
     dx, dy, dz = dirs
     ox, oy = (float(c) for c in offset)
     if kind == "boxes":
-        return boxes_blocked(dx, dy, dz, [(b[0] - ox, b[1] - ox, b[2] - oy, b[3] - oy, b[4]) for b in v])
+        return boxes_blocked(dx, dy, dz, [(b[0] - ox, b[1] - ox, b[2] - oy, b[3] - oy, b[4])
+                                          for b in v])
     if kind == "canyon":
         az = _angle(v.get("azimuth"), sun_azimuth_rad if side == "shadow" else sun_azimuth_rad + math.pi)
         d1 = _nearer(float(v["distance1"]), az, ox, oy)

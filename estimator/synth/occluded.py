@@ -141,12 +141,13 @@ def _geometry_at(occ, pos, x, y):
     """The regions-file geometry entry of the occluder seen from ground point (x, y)."""
     if occ.kind == "plate":
         return {"plate": {"width": occ.width, "length": occ.length, "height": occ.height,
-                          "x": pos["cx"] - x, "y": pos["cy"] - y}}
+                          "x": pos["cx"] - x, "y": pos["cy"] - y, "albedo": 0.0}}
     if occ.kind == "box":
         bx, by = pos["cx"] - x, pos["cy"] - y
         return {"boxes": [[bx - occ.width / 2, bx + occ.width / 2, by - occ.length / 2,
-                           by + occ.length / 2, occ.height]]}
-    return {"wall": {"height": occ.height, "distance": max(y - pos["wall_y"], 0.0), "azimuth": 180.0}}
+                           by + occ.length / 2, occ.height, 0.0]]}
+    return {"wall": {"height": occ.height, "distance": max(y - pos["wall_y"], 0.0), "azimuth": 180.0,
+                     "albedo": 0.0}}
 
 
 def _node_px(occ):
