@@ -243,7 +243,7 @@ def test_help_lists_every_command():
     (["synth", "-o", "s.dng", "--size", "640x480", "--max-megapixels", "0.1"], "MP budget"),
     (["synth", "-o", "s.dng", "--size", "33x64"], "even"),
     (["synth", "-o", "s.dng", "--sun-zenith", "89.9"], "horizon"),
-    (["synth", "-o", "s.dng", "--occluder-height", "1e6", "--sun-zenith", "80"], "penumbra"),
+    (["synth", "-o", "s.dng", "--occluder-height", "1000", "--sun-zenith", "80"], "penumbra"),
     (["synth", "-o", "s.dng", "--ratio", "1"], "> 1"),
     (["synth", "-o", "s.dng", "--clip-fraction", "0.1", "--lit-level", "0.3"], "give one"),
     (["synth", "-o", "s.dng", "--cfa", "XXXX"], "invalid choice"),

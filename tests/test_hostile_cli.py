@@ -355,3 +355,20 @@ def test_auto_refusal_names_only_the_failed_criteria(small, failing, passing):
         regions._otsu_split(vals, 3.0, 0.1, 0.02)
     assert all(f in str(exc.value) for f in failing), exc.value
     assert not any(p in str(exc.value) for p in passing), exc.value
+
+
+# ------------------------------------- 23: --occluder-height in metres for synth as for measure
+@pytest.mark.parametrize("extra", [[], ["--occluder-height", "0.9"],
+                                   ["--occluder-height", "3", "--ground-scale", "0.01"]])
+def test_synth_occluder_height_is_in_metres_with_a_ground_scale(tmp_path, capsys, extra):
+    """0.9 m at the default 0.003 m/px and 3 m at 0.01 m/px are both the default 300 px edge."""
+    code, _, err = run(["synth", "-o", tmp_path / "a.dng", "--spectrum", "grey", "--size",
+                        "200x160", "--sun-zenith", "40", *extra], capsys)
+    assert code == 0, err
+    side = json.loads((tmp_path / "a.json").read_text())
+    assert side["scene"]["occluder_height_px"] == pytest.approx(300.0, rel=1e-12)
+
+
+def test_synth_ground_scale_alone_is_refused_for_the_edge(tmp_path, capsys):
+    refused(*run(["synth", "-o", tmp_path / "a.dng", "--spectrum", "grey", "--ground-scale",
+                  "0.01"], capsys), "give --occluder-height too")
