@@ -368,8 +368,8 @@ def _print_measurement(res, out):
         chans = ", ".join(f"{c.channel} {_fmt(c.ratio, '.4f')}" for c in m.channels)
         print(f"  per channel:     {chans}", file=out)
     if m.band is not None:
-        extra = (f"; +/-{100 * m.band.systematic:g}% systematic in the interval"
-                 if m.band.systematic else "")
+        extra = (f"; +/-{100 * m.band_systematic:.2g}% systematic in the interval, from the "
+                 "channels' spread" if m.band_systematic else "")
         name = "channels, not luminance" if m.band.fallback else m.band.name  # what it is
         print(f"band:              {name} ({m.band.source}{extra})", file=out)
     if res.vignetting != "none":

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..colour.bands import image_band
+from ..colour.bands import evidence_systematic, image_band
 from ..errors import RegionError
 from ..stats.robust import t_quantile
 from . import estimators
@@ -99,6 +99,7 @@ class RatioMeasurement:
     log_ratio_se_statistical: float = float("nan")
     ratio_ci_statistical: tuple | None = None  # without the band's systematic
     surface: object = None       # estimator.measure.surface.SurfaceCheck
+    band_systematic: float = 0.0  # the band's 95% systematic in Omega, from the channels' spread
 
     @property
     def flag_names(self):
@@ -121,7 +122,7 @@ class RatioMeasurement:
             "image_model_delta_bic": self.illumination.delta_bic if self.illumination else None,
             "band": self.band.name if self.band else None,
             "band_source": self.band.source if self.band else None,
-            "band_systematic": self.band.systematic if self.band else 0.0,
+            "band_systematic": self.band_systematic,
             "log_ratio_se_statistical": self.log_ratio_se_statistical,
             "ratio_ci_statistical": (list(self.ratio_ci_statistical)
                                      if self.ratio_ci_statistical else None),
@@ -165,7 +166,7 @@ def _check_usable(ls, ss):
                           "colours): draw both at least 2 px wide and tall")
 
 
-def _variances(image, ls, ss, result, band, ratio, no_sun):
+def _variances(image, ls, ss, result, band, ratio, no_sun, systematic=None):
     """(statistical, systematic) variance of log r.
 
     Statistical: the estimator's, plus integer coding and a flat frame's noise.
@@ -175,8 +176,15 @@ def _variances(image, ls, ss, result, band, ratio, no_sun):
     var = result.var + _quantisation_var(image, ls, ss)
     if image.gain is not None:  # the flat's own noise, in both regions' correction
         var += 2.0 * float(getattr(image.gain, "rel_sd", 0.0)) ** 2
-    sys_sd = band.systematic / 1.96 * max(ratio - no_sun, 0.0) / ratio
+    if systematic is None:  # as wide as the channels' evidence of colour (colour.bands)
+        systematic = evidence_systematic(band, _channel_logs(result, image), ratio, no_sun)
+    sys_sd = systematic / 1.96 * max(ratio - no_sun, 0.0) / ratio
     return var, sys_sd ** 2
+
+
+def _channel_logs(result, image):
+    """(channel name, ratio, variance of its log) of the estimator's channels."""
+    return [(image.channel_names[c.channel], math.exp(c.log_ratio), c.var) for c in result.channels]
 
 
 def _channel_ratios(image, ls, ss, result, confidence):
@@ -320,4 +328,5 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         shadow_snr=float(snr), lit_level=ls.level, shadow_level=ss.level,
         n_tiles=result.n_units or min(ls.n_tiles, ss.n_tiles),
         log_ratio_se=se, texture_lit=tex_l, texture_shadow=tex_s, illumination=illum, band=bnd,
-        log_ratio_se_statistical=se_stat, ratio_ci_statistical=ci_stat, surface=surface)
+        log_ratio_se_statistical=se_stat, ratio_ci_statistical=ci_stat, surface=surface,
+        band_systematic=evidence_systematic(bnd, _channel_logs(result, image), ratio, no_sun))
