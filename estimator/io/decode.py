@@ -11,19 +11,17 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-import struct
 
 import numpy as np
 
 from ..colour.bands import Band, rgb_weights
-from ..colour.spectral import interpolate_color_matrix, light_source_cct_k
 from ..constants import MAX_PIXELS, MAX_PIXELS_PROBLEM, OIIO_EXTENSIONS, RAW_EXTENSIONS
 from ..errors import DecodeError, NonLinearInputError, UnsupportedFormatError
 from ..stats.robust import MAD_TO_SD, median
 from .dng import attach_info, dng_info, linear_raw_image
 from .image import LinearImage, Linearity, Metadata
 from .prefetch import take as take_prefetched
-from .tiff_tags import read_tiff_tags
+from .raw_metadata import exiv2_metadata, matrix_tuple, oiio_primaries_matrix, positive, tiff_metadata
 
 __all__ = ["load_linear", "read_mask", "RAW_MODES", "RAW_EXTENSIONS", "OIIO_EXTENSIONS"]
 
@@ -300,13 +298,13 @@ def _raw_metadata(path, raw):
     if isinstance(ts, _dt.datetime) and ts.year > 1970:
         capture = ts.isoformat()
     meta = dict(
-        exposure_time_s=_positive(other.shutter_speed),
-        f_number=_positive(other.aperture),
-        iso=_positive(other.iso_speed),
+        exposure_time_s=positive(other.shutter_speed),
+        f_number=positive(other.aperture),
+        iso=positive(other.iso_speed),
         capture_time=capture,
         flip=int(raw.sizes.flip),
     )
-    exif = _tiff_metadata(path)
+    exif = tiff_metadata(path)
     if not any(k in exif for k in ("make", "capture_time", "gps_latitude_deg")):
         exif = {**exif, **exiv2_metadata(path)}  # not TIFF-structured (CR3, RAF, ...): exiv2
     for key, value in exif.items():
@@ -315,164 +313,9 @@ def _raw_metadata(path, raw):
     if meta.get("xyz_to_camera") is None:
         table = np.asarray(raw.rgb_xyz_matrix, dtype=float)[:3]
         if table.shape == (3, 3) and np.all(np.isfinite(table)) and np.any(table):
-            meta["xyz_to_camera"] = _matrix_tuple(table)
+            meta["xyz_to_camera"] = matrix_tuple(table)
             meta["color_matrix_source"] = "LibRaw's colour table for this camera"
     return Metadata(**meta)
-
-
-#: Scene temperature at which a DNG's two colour matrices are blended: D55, the
-#: colour of sun plus sky on a lit patch (docs/daylight.md). [K]
-DAYLIGHT_CCT_K = 5500.0
-
-
-def _matrix_tuple(m):
-    return tuple(tuple(float(v) for v in row) for row in np.asarray(m, dtype=float))
-
-
-def _dng_color_matrix(tags):
-    """(matrix, source) from DNG ColorMatrix1/2 tags, blended at daylight; (None, None) if absent."""
-    mats, temps = [], []
-    for k in (1, 2):
-        raw_cm = tags.get(f"ColorMatrix{k}")
-        if raw_cm is None:
-            continue
-        vals = [_rational(v) for v in _pairs(raw_cm)]
-        if len(vals) != 9 or any(v is None or not math.isfinite(v) for v in vals):
-            continue  # a 4-colour camera or a broken tag: no 3x3 matrix
-        mats.append(np.reshape(vals, (3, 3)))
-        code = tags.get(f"CalibrationIlluminant{k}")
-        temps.append(light_source_cct_k(code) if isinstance(code, int) else None)
-    if not mats or not np.any(mats[0]):
-        return None, None
-    if len(mats) == 1:
-        return _matrix_tuple(mats[0]), "DNG ColorMatrix1"
-    m = interpolate_color_matrix(mats[0], mats[1], temps[0], temps[1], DAYLIGHT_CCT_K)
-    return _matrix_tuple(m), f"DNG ColorMatrix1/2 blended at {DAYLIGHT_CCT_K:.0f} K"
-
-
-def _pairs(values):
-    """Rationals given flat (num, den, num, den, ...) or as pairs."""
-    vals = list(values)
-    if vals and not isinstance(vals[0], (tuple, list)):
-        return [(vals[i], vals[i + 1]) for i in range(0, len(vals) - 1, 2)]
-    return vals
-
-
-def _positive(value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) and v > 0 else None
-
-
-def _rational(value):
-    try:
-        if isinstance(value, (tuple, list)) and len(value) == 2:
-            return float(value[0]) / float(value[1]) if value[1] else None
-        return float(value)
-    except (TypeError, ValueError, ZeroDivisionError):
-        return None
-
-
-#: Metadata fields exiv2 fills in (estimator.io.exif) when LibRaw and the TIFF tags lack them.
-EXIV2_FIELDS = ("capture_time", "utc_offset", "gps_latitude_deg", "gps_longitude_deg",
-                "gps_altitude_m", "make", "model", "lens_make", "lens_model", "focal_length_mm",
-                "focal_length_35mm_mm", "focus_distance_m", "f_number", "exposure_time_s", "iso")
-
-
-def exiv2_metadata(path):
-    """The :data:`EXIV2_FIELDS` exiv2 reads from any RAW format; {} without python-exiv2."""
-    try:
-        from .exif import read_metadata  # optional feature: files tiff_tags cannot read
-        md = read_metadata(path)
-    except ImportError:
-        return {}
-    return {k: md[k] for k in EXIV2_FIELDS if md.get(k) is not None}
-
-
-def _tiff_metadata(path):
-    """Make, model, time, ISO, exposure and GPS from TIFF-based RAW files (best effort).
-
-    LibRaw (through rawpy) exposes no make/model or GPS; tifffile reads the
-    tags of TIFF-based RAW files (DNG, NEF, CR2, ARW, KDC, ...). Any failure
-    means "no metadata", never an error.
-    """
-    tags = _first_ifd_tags(path)
-    if tags is None:
-        return {}
-    exif = tags.get("ExifTag") or {}
-    gps = tags.get("GPSTag") or {}
-    if isinstance(exif, dict):
-        tags = {**exif, **tags}
-    out = {}
-    out["xyz_to_camera"], out["color_matrix_source"] = _dng_color_matrix(tags)
-    for key in ("Make", "Model"):
-        v = tags.get(key)
-        if isinstance(v, str) and v.strip():
-            out[key.lower()] = v.strip().strip("\x00")
-    t = tags.get("DateTimeOriginal") or tags.get("DateTime")
-    if isinstance(t, str):
-        try:
-            out["capture_time"] = _dt.datetime.strptime(t.strip()[:19], "%Y:%m:%d %H:%M:%S").isoformat()
-        except ValueError:
-            pass
-    off = tags.get("OffsetTimeOriginal") or tags.get("OffsetTime")
-    if isinstance(off, str) and off.strip():
-        out["utc_offset"] = off.strip().strip("\x00")
-    iso = tags.get("ISOSpeedRatings") or tags.get("PhotographicSensitivity")
-    if isinstance(iso, (tuple, list)):
-        iso = iso[0] if iso else None
-    if iso is not None:
-        out["iso"] = _positive(iso)
-    if "ExposureTime" in tags:
-        out["exposure_time_s"] = _rational(tags["ExposureTime"])
-    if "FNumber" in tags:
-        out["f_number"] = _rational(tags["FNumber"])
-    if isinstance(gps, dict) and "GPSLatitude" in gps and "GPSLongitude" in gps:
-        try:
-            lat = _dms(gps["GPSLatitude"]) * (-1 if gps.get("GPSLatitudeRef", "N") == "S" else 1)
-            lon = _dms(gps["GPSLongitude"]) * (-1 if gps.get("GPSLongitudeRef", "E") == "W" else 1)
-            out["gps_latitude_deg"], out["gps_longitude_deg"] = lat, lon
-            if "GPSAltitude" in gps:
-                alt = _rational(gps["GPSAltitude"])
-                ref = gps.get("GPSAltitudeRef", 0)
-                ref = ref[0] if isinstance(ref, (bytes, tuple)) else ref
-                out["gps_altitude_m"] = -alt if alt is not None and ref == 1 else alt
-        except (TypeError, ValueError, ZeroDivisionError, IndexError):
-            pass
-    return {k: v for k, v in out.items() if v is not None}
-
-
-def _first_ifd_tags(path):
-    """The first IFD's tags by name, None when the file has no readable TIFF structure.
-
-    estimator.io.tiff_tags reads classic TIFF in well under a millisecond; tifffile
-    (15 ms to import) reads what that does not, as it did before.
-    """
-    try:
-        return read_tiff_tags(path)
-    except (OSError, ValueError, struct.error):
-        pass
-    try:
-        import tifffile  # lazy: BigTIFF, unusual headers or a structure tiff_tags refused
-
-        with tifffile.TiffFile(path) as tif:
-            for page in tif.pages[:1]:
-                return {t.name: t.value for t in page.tags.values()}
-        return {}
-    except Exception:  # noqa: BLE001 - metadata is optional, any parser failure means none
-        return None
-
-
-def _dms(values):
-    """Degrees from EXIF (deg, min, sec) rationals, given flat or as pairs."""
-    vals = list(values)
-    if len(vals) == 6:
-        vals = [vals[0] / vals[1], vals[2] / vals[3], vals[4] / vals[5]]
-    else:
-        vals = [_rational(v) for v in vals]
-    return vals[0] + vals[1] / 60.0 + vals[2] / 3600.0
 
 
 # ============================================================ OpenImageIO
@@ -506,14 +349,14 @@ def _load_oiio(path, mode, assume_linear, assume_srgb, band="luminance"):
                               "the file is probably truncated")
         base = str(spec.format)
         meta = Metadata(
-            exposure_time_s=_positive(spec.getattribute("ExposureTime")),
-            f_number=_positive(spec.getattribute("FNumber")),
-            iso=_positive(spec.getattribute("Exif:PhotographicSensitivity")
+            exposure_time_s=positive(spec.getattribute("ExposureTime")),
+            f_number=positive(spec.getattribute("FNumber")),
+            iso=positive(spec.getattribute("Exif:PhotographicSensitivity")
                           or spec.getattribute("Exif:ISOSpeedRatings")),
             capture_time=_oiio_time(spec.getattribute("DateTime")),
             make=spec.getattribute("Make") or None,
             model=spec.getattribute("Model") or None,
-            xyz_to_camera=_rgb_primaries_matrix(spec.getattribute("chromaticities")),
+            xyz_to_camera=oiio_primaries_matrix(spec.getattribute("chromaticities")),
             color_matrix_source=("the file's chromaticities" if spec.getattribute("chromaticities")
                                  else "Rec. 709 primaries (the OpenEXR default)"),
         )
@@ -582,22 +425,6 @@ def _impossibly_negative(values, excluded):
         return np.zeros(values.shape, bool)
     sigma = MAD_TO_SD * float(median(np.abs(d - median(d)))) / math.sqrt(2.0)
     return values < -NEGATIVE_SIGMAS * max(sigma, 1e-12)
-
-
-#: CIE xy of the Rec. 709 / sRGB primaries and D65 white (ITU-R BT.709-6).
-_REC709_XY = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
-
-
-def _rgb_primaries_matrix(chromaticities):
-    """XYZ -> RGB of an RGB space given as 8 CIE xy values (R, G, B, white); Rec. 709 by default."""
-    xy = list(chromaticities) if chromaticities else list(_REC709_XY)
-    if len(xy) != 8 or not all(math.isfinite(float(v)) for v in xy):
-        xy = list(_REC709_XY)
-    prim = np.array([[x / y, 1.0, (1 - x - y) / y] for x, y in zip(xy[0:6:2], xy[1:6:2])]).T
-    wx, wy = xy[6], xy[7]
-    white = np.array([wx / wy, 1.0, (1 - wx - wy) / wy])
-    rgb_to_xyz = prim * np.linalg.solve(prim, white)[None, :]
-    return _matrix_tuple(np.linalg.inv(rgb_to_xyz))
 
 
 def _linearise(path, pixels, fmt, base, integer, assume_linear, assume_srgb):
