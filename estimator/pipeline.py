@@ -10,7 +10,7 @@ from .constants import RAW_EXTENSIONS, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError, RegionError
 from .io.decode import exiv2_metadata, load_linear
 from .measure import estimators
-from .measure.flags import implausible, imprecise, occluder_reflection
+from .measure.flags import implausible, imprecise, occluder_reflection, sky_view_gradient
 from .measure.ratio import measure_ratio
 from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
@@ -113,7 +113,9 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
                  luminance_ratio_ci=luminance_ratio_ci, model=model)
     meas = replace(meas, flags=meas.flags + tuple(imprecise(stat)) + tuple(implausible(sol))
                    + tuple(occluder_reflection(meas.ratio, model.sky_view_lit, model.sky_view_shadow,
-                                               model.occluder_view, model.occluder_albedo)))
+                                               model.occluder_view, model.occluder_albedo))
+                   + tuple(sky_view_gradient(method, meas.ratio, model.sky_view_lit,
+                                             model.sky_view_shadow, model.fraction_spread)))
     geo = None
     if penumbra:
         from .penumbra.geometry import geometric_estimate  # optional feature: loaded when asked for

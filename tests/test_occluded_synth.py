@@ -121,3 +121,19 @@ def _code(args):
         return main(args, out=io.StringIO())
     except SystemExit as exc:
         return exc.code
+
+
+@pytest.mark.parametrize("case", [SCENES[3], SCENES[7]], ids=["plate-1.0", "wall-uniform"])
+def test_edge_and_fit_are_right_or_flag_the_sky_view_gradient(case, tmp_path):
+    sc = _scene(*case)
+    img, side = write_scene(sc, tmp_path / "s.dng")
+    truth = sc.truth()["solid_angle_sr"]
+    seen = []
+    for method in ("edge", "fit"):
+        r = _measure(img, side, case[6], method, case[5])
+        off = abs(r["solid_angle_sr"] / truth - 1)
+        assert off < 0.03 or "sky_view_gradient" in r["flags"], (method, off, r["flags"])
+        seen.append(off)
+    assert max(seen) > 0.03  # these scenes do mislead a method that reads part of a region
+    r = _measure(img, side, case[6], "mean", case[5])
+    assert "sky_view_gradient" not in r["flags"]

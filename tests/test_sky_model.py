@@ -144,3 +144,19 @@ def test_reflection_range_holds_the_path_traced_box():
     om_lo, om_hi = (float(v) for v in re.search(r"angle ([-+]\d+\.\d+)% to ([-+]\d+\.\d+)%",
                                                 f.message).groups())
     assert lo <= 13 <= hi and om_lo <= -12.6 <= om_hi
+
+
+def test_sky_view_gradient_flag():
+    from estimator.measure.flags import sky_view_gradient
+    # r F_s - F_l = 4; a shadow F range of 0.05 at r = 6: up to 3.75%
+    assert sky_view_gradient("mean", 6.0, 1.0, 5 / 6, (0.0, 0.05)) == []
+    (f,) = sky_view_gradient("edge", 6.0, 1.0, 5 / 6, (0.0, 0.05))
+    assert f.name == "sky_view_gradient" and "up to 4%" in f.message and "strip" in f.message
+    assert sky_view_gradient("median", 6.0, 1.0, 5 / 6, (0.0, 0.02)) == []  # 1.5%: below 2%
+
+
+def test_extent_spread_reaches_the_model():
+    geometry = {"shadow": {"wall": {"height": 1.0, "distance": 0.4}}, "extent": {"shadow": [1.0, 0.5]}}
+    near = _model("clear", 40, geometry)
+    far = _model("clear", 40, {**geometry, "extent": {"shadow": [1.0, 0.05]}})
+    assert near.fraction_spread[1] > 5 * far.fraction_spread[1] > 0  # about linear in the size

@@ -22,7 +22,8 @@ __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "measurement_flags", "illumination_flags", "method_disagreement", "imprecise",
            "FIT_CONFOUNDED", "gradient_confounded",
            "implausible", "PLAUSIBLE_SUN_FACTOR",
-           "occluder_reflection", "REFLECTION_VIEW", "REFLECTION_FACE", "REFLECTION_ALBEDO"]
+           "occluder_reflection", "REFLECTION_VIEW", "REFLECTION_FACE", "REFLECTION_ALBEDO",
+           "sky_view_gradient", "SKY_GRADIENT"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
 #: fewer than 10 tiles the cluster variance has under 9 degrees of freedom.
@@ -318,6 +319,29 @@ def occluder_reflection(ratio, fraction_lit, fraction_shadow, occluder_view, alb
                  f"{100 * eps[0]:.1f}-{100 * eps[1]:.1f}% brighter and the solid angle "
                  f"{100 * bias[1]:+.1f}% to {100 * bias[0]:+.1f}%; use a dark occluder, or "
                  "give \"albedo\": 0 in its geometry if it is black")]
+
+
+#: Change in Omega (2%) that F's range across a patch could cause a method reading only part
+#: of it (median: the middle, edge and fit: the strip next to the other region).
+SKY_GRADIENT = 0.02
+
+
+def sky_view_gradient(method, ratio, fraction_lit, fraction_shadow, spread):
+    """`sky_view_gradient` when the geometry's sky fraction varies across a patch enough that a
+    method reading part of it (median, edge, fit) may be off by over SKY_GRADIENT; the mean
+    uses the area mean and is not flagged. `spread` is F's (lit, shadow) range."""
+    signal = ratio * fraction_shadow - fraction_lit
+    if method == "mean" or not signal > 0:
+        return []
+    worst = (ratio * spread[1] / 2 + spread[0] / 2) / signal
+    if not worst > SKY_GRADIENT:
+        return []
+    part = "the middle of each region" if method == "median" else "the strip along the edge"
+    return [Flag("sky_view_gradient",
+                 f"the occluder's sky fraction varies by {spread[1]:.3f} across the shadow and "
+                 f"{spread[0]:.3f} across the lit region (a gradient of sky view, not of "
+                 f"material): --method {method} reads {part}, where F is not the area mean, "
+                 f"so its answer can be off by up to {100 * worst:.0f}%; use --method mean")]
 
 
 def imprecise(estimate):

@@ -96,6 +96,7 @@ class SceneModel:
     alternatives: tuple = ()               # (F_lit, F_shadow) of the other skies the interval spans
     occluder_view: float = 0.0             # 1 - V_shadow from a geometry: what the occluder fills
     occluder_albedo: float | None = None   # its albedo when the geometry gives one
+    fraction_spread: tuple = (0.0, 0.0)    # F's range across the lit and shadow patches
 
     def to_dict(self):
         d = asdict(self)
@@ -414,5 +415,6 @@ def resolve_scene_model(image=None, scene=SceneInputs()):
             "sky view factors V_lit", "sky fractions F_lit").replace("V_shadow=", "F_shadow=")
         m = replace(m, reason=reason, sky=fr.sky, view_factor_lit=fr.view_lit,
                     view_factor_shadow=fr.view_shadow, alternatives=fr.alternatives,
-                    occluder_view=fr.occluder_view, occluder_albedo=fr.occluder_albedo)
+                    occluder_view=fr.occluder_view, occluder_albedo=fr.occluder_albedo,
+                    fraction_spread=fr.spread)
     return m

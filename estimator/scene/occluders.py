@@ -225,6 +225,7 @@ class SkyFraction:
     fraction: float
     view_factor: float
     sun_hidden: bool
+    spread: float = 0.0  # F's range across the patch's extent (0 at a point)
 
 
 #: Grid of the whole sky's total (smooth: a coarse grid is exact to ~1e-4 of it, which
@@ -302,9 +303,14 @@ def sky_fraction(spec, side, sky="uniform", sun_zenith_rad=0.0, sun_azimuth_rad=
     else:
         f = v = 0.0
         coarse = (grid[0] // 2, grid[1] // 2)
+        points = []
         for (ox, wx), (oy, wy) in itertools.product(_gauss(extent[0]), _gauss(extent[1])):
             fp, vp = _fractions(key, side, sky, zs, az, coarse, (ox, oy))
             f, v = f + wx * wy * fp, v + wx * wy * vp
+            points.append(fp)
+        # the Gauss points sit at sqrt(0.6) of the half-extent: scale to the edges' range
+        spread = (max(points) - min(points)) / math.sqrt(0.6)
+        return SkyFraction(f, v, sun_hidden(spec, side, zs, az), spread)
     return SkyFraction(f, v, sun_hidden(spec, side, zs, az))
 
 
