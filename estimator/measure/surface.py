@@ -157,6 +157,8 @@ def _specular(lit_stats, texture_lit, n_clipped, n_lit):
     if not n_clipped or n_clipped < SPECULAR_MIN_FRACTION * (n_clipped + n_lit):
         return None
     counts = lit_stats.counts.sum(axis=1)
+    if not np.any(counts > 0):
+        return None
     top = float(np.max(lit_stats.sums.sum(axis=1)[counts > 0] / counts[counts > 0]))
     if not 0 < top < math.exp(-SPECULAR_SIGMAS * max(texture_lit, 0.02)):
         return None
