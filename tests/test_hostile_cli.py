@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -95,12 +96,17 @@ def test_synth_daylight_asked_for_is_refused_with_the_install_line(tmp_path, ext
     assert listing(tmp_path) == []
 
 
-def test_spectral_missing_names_the_distribution(monkeypatch):
-    assert synth.spectral_missing() is None
-    monkeypatch.setitem(sys.modules, "pvlib", None)
-    assert synth.spectral_missing() == "pvlib"
-    monkeypatch.setitem(sys.modules, "colour", None)
-    assert synth.spectral_missing() == "colour-science"
+@pytest.mark.parametrize("absent, named", [({"pvlib"}, "pvlib"), ({"colour"}, "colour-science"),
+                                           ({"colour", "pvlib"}, "colour-science"), (set(), None)])
+def test_spectral_missing_names_the_distribution(monkeypatch, absent, named):
+    from estimator.synth import sources
+
+    def fake_import(name):
+        if name in absent:
+            raise ModuleNotFoundError(f"No module named {name!r}")
+        return object()
+    monkeypatch.setattr(sources, "importlib", SimpleNamespace(import_module=fake_import))
+    assert synth.spectral_missing() == named
 
 
 def test_bench_without_the_spectral_extra_is_refused_before_any_work(tmp_path):
@@ -140,15 +146,21 @@ def test_good_max_megapixels(text, pixels):
     assert constants.parse_max_megapixels(text) == (pixels, None)
 
 
-@pytest.mark.parametrize("text", ["abc", "0.4"])
-def test_bad_max_megapixels_at_the_command_line(tmp_path, good, text):
-    env = {"SUNANGLE_MAX_MEGAPIXELS": text}
+def test_bad_max_megapixels_at_the_command_line(tmp_path, good):
+    env = {"SUNANGLE_MAX_MEGAPIXELS": "abc"}
     code, out, err = sunangle("--version", cwd=tmp_path, env=env)
     assert code == 0 and out.startswith("sunangle ") and err == ""
     refused(*sunangle("measure", good / "ok.dng", "--regions", good / "ok.json", cwd=tmp_path,
                       env=env), "SUNANGLE_MAX_MEGAPIXELS")
     code, out, err = sunangle("solve", "--ratio", "5", cwd=tmp_path, env=env)  # reads no image
     assert code == 0, err
+
+
+def test_a_budget_below_a_megapixel_refuses_the_decoding_commands(good, monkeypatch, capsys):
+    from estimator.cli import command
+    monkeypatch.setattr(command, "MAX_PIXELS_PROBLEM", constants.parse_max_megapixels("0.4")[1])
+    refused(*run(["measure", good / "ok.dng", "--regions", good / "ok.json"], capsys), "got '0.4'")
+    assert run(["solve", "--ratio", "5"], capsys)[0] == 0
 
 
 def test_decode_refuses_a_bad_budget(good, monkeypatch):
