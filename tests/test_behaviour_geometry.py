@@ -201,3 +201,46 @@ def test_a_given_blur_between_a_third_and_a_half_of_the_width_is_resolved():
     past = P.fit_penumbra(prof, H=H * 1e-3, theta=theta, ground_scale=1e-3,
                           blur_px=0.56 * width)
     assert "penumbra_unresolved" in {f.name for f in past.flags} and past.alpha_rad is None
+
+
+# ------------------------------------------------------------ the JSON's geometry
+def test_the_solid_angle_interval_is_the_cap_of_the_diameter_interval(sharp):
+    """Omega = 4 pi sin^2(radius / 2) at the estimate and at each end of its interval, the
+    same radii as the reported diameter's, for a sun in and off the plane across the edge."""
+    for extra in ([], ["--sun-zenith", "40", "--sun-azimuth", "60", "--edge-azimuth", "0"]):
+        d = _run(sharp + extra)
+        caps = [4 * math.pi * math.sin(math.radians(v) / 4) ** 2
+                for v in [d["geometric_angular_diameter_deg"], *d["geometric_angular_diameter_ci_deg"]]]
+        assert d["geometric_solid_angle_sr"] == pytest.approx(caps[0], rel=1e-9)
+        assert d["geometric_solid_angle_ci_sr"] == pytest.approx(caps[1:], rel=1e-9)
+        lo, hi = d["geometric_solid_angle_ci_sr"]
+        assert lo < d["geometric_solid_angle_sr"] < hi
+
+
+def test_a_sun_in_the_plane_reports_the_fitted_radius_to_the_bit(sharp):
+    """No azimuth: the diameter is 2 alpha_fit exactly (no asin(sin) round trip), so the
+    JSON numbers of a run without --edge-azimuth do not move."""
+    from estimator.pipeline import measure_photo
+
+    img, side = sharp[1], sharp[3]
+    i = sharp.index("--occluder-height")
+    res = measure_photo(img, regions_file=side, luminance_ratio=K,
+                        penumbra=dict(occluder_height_m=float(sharp[i + 1]),
+                                      ground_scale_m_per_px=SCALE))
+    g = res.geometry
+    d = g.to_dict()
+    assert d["geometric_angular_diameter_deg"] == math.degrees(2 * g.fit.alpha_rad)
+    assert d["geometric_angular_diameter_ci_deg"] == [math.degrees(2 * a)
+                                                      for a in g.fit.alpha_ci_rad]
+
+
+def test_an_unresolved_penumbra_reports_no_geometric_number(tmp_path):
+    """A 2 px penumbra (below MIN_WIDTH_PX): flagged, and every geometric number null."""
+    args = _write(tmp_path, 2)
+    for extra in ([], ["--sun-zenith", "40", "--sun-azimuth", "60", "--edge-azimuth", "0"]):
+        d = _run(args + extra)
+        assert "penumbra_unresolved" in d["flags"]
+        for key in ("geometric_solid_angle_sr", "geometric_solid_angle_ci_sr",
+                    "geometric_angular_diameter_deg", "geometric_angular_diameter_ci_deg",
+                    "implied_luminance_ratio", "implied_luminance_ratio_ci"):
+            assert d[key] is None, key
