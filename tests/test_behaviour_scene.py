@@ -108,12 +108,7 @@ def test_sky_view_zero_refused_by_each_layer():
     assert sky_view_from_geometry({"sky_view": 0.25})[0] == 0.25
 
 
-@pytest.mark.parametrize("side_name", [
-    pytest.param("lit", marks=pytest.mark.xfail(strict=True, reason=(
-        "found by issue 29: the geometry fractions (estimator.scene.fractions, uncommitted "
-        "work of issue 25 when written) take a lit sky_view of 0 as V_lit = 0; the committed "
-        "model refused it through sky_view_from_geometry"))),
-    "shadow"])
+@pytest.mark.parametrize("side_name", ["lit", "shadow"])  # lit: found by issue 29, fixed by 25
 def test_the_scene_model_refuses_a_geometry_sky_view_of_zero(side_name):
     """A library caller's SceneInputs(geometry=...) skips the regions-file check: the scene
     model must refuse V = 0 itself."""

@@ -49,7 +49,8 @@ def _side(spec, side, sky, zs, az, extent=None):
     """(F, V, why) of one side (area means over `extent` [m] when given)."""
     (kind, v), = spec.items()
     if kind == "sky_view":
-        return float(v), float(v), "given" + ("" if sky == "uniform" else " V, taken as F"), 0.0
+        val, _ = sky_view_from_geometry(spec)  # refuses V outside (0, 1]
+        return val, val, "given" + ("" if sky == "uniform" else " V, taken as F"), 0.0
     if sky == "uniform" and kind in ("wall", "canyon", "boxes") and extent is None:
         val, why = sky_view_from_geometry(spec)
         return val, val, why, 0.0
