@@ -160,3 +160,13 @@ def test_extent_spread_reaches_the_model():
     near = _model("clear", 40, geometry)
     far = _model("clear", 40, {**geometry, "extent": {"shadow": [1.0, 0.05]}})
     assert near.fraction_spread[1] > 5 * far.fraction_spread[1] > 0  # about linear in the size
+
+
+@pytest.mark.parametrize("geometry, match", [
+    ({"shadow": {"plate": {"width": 0.3, "length": 0.3, "height": 0}}}, "height must be > 0"),
+    ({"shadow": {"pole": {"diameter": 2, "height": 1, "distance": 0.5}}}, "inside the pole"),
+    ({"shadow": {"plate": {"width": 1e6, "length": 1e6, "height": 1}}}, "of the sky's light"),
+])
+def test_impossible_geometry_is_refused(geometry, match):
+    with pytest.raises(EstimatorError, match=match):
+        _model("clear", 20, geometry, azimuth=180)

@@ -19,7 +19,10 @@ from .occluders import describe, needs_sun_azimuth, sky_fraction
 from .sky import CLEAR_TYPES, parse_sky, sky_label
 from .skyview import sky_view_from_geometry
 
-__all__ = ["GeometryFractions", "geometry_fractions", "TEXTBOOK_OCCLUDER"]
+__all__ = ["GeometryFractions", "geometry_fractions", "TEXTBOOK_OCCLUDER", "MIN_FRACTION"]
+
+#: Smallest sky fraction a patch may receive (a shadow lit by 1% of the sky is a cave).
+MIN_FRACTION = 0.01
 
 #: What the textbook assumes about the occluder, stated whenever no geometry is given.
 TEXTBOOK_OCCLUDER = ("the occluder hides only the sun (not the bright sky around it; "
@@ -110,6 +113,11 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
            + ("" if sun_zenith_rad is not None or not placed else
               "; sun at zenith assumed for the occluder's placement"))
     lit, sh = out.get("lit", (None, None)), out.get("shadow", (None, None))
+    for s, (f, _) in out.items():
+        if f < MIN_FRACTION:
+            raise EstimatorError(f"the geometry leaves the {s} patch {100 * f:.2g}% of the sky's "
+                                 "light: no photo of it measures a sun; check the geometry "
+                                 "(sizes in metres, positions from the patch)")
     view = 1.0 - sh[1] if "shadow" in placed else 0.0
     return GeometryFractions(lit[0], sh[0], lit[1], sh[1], src, label, alts, view,
                              _albedo(geometry["shadow"]) if view else None,

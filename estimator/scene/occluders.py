@@ -148,6 +148,12 @@ def placed(kind, v, side, sun_zenith_rad, sun_azimuth_rad):
     Returns a dict of the mask function's keyword arguments (angles in radians).
     """
     toward = sun_azimuth_rad if side == "shadow" else sun_azimuth_rad + math.pi
+    for k in ("width", "length", "height", "diameter"):
+        if k in v and not float(v[k]) > 0:
+            raise InputValueError(f"a {kind}'s {k} must be > 0 m, got {v[k]!r}")
+    if kind == "pole" and float(v["distance"]) <= float(v["diameter"]) / 2:
+        raise InputValueError(f"the pole's axis is {v['distance']!r} m from the patch, inside the "
+                              f"pole ({v['diameter']!r} m across): give the distance to its axis")
     if kind == "wall":
         return dict(height=float(v["height"]), distance=float(v["distance"]),
                     azimuth_rad=_angle(v.get("azimuth"), toward))
