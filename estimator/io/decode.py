@@ -18,7 +18,7 @@ from ..colour.bands import Band, rgb_weights
 from ..constants import MAX_PIXELS, MAX_PIXELS_PROBLEM, OIIO_EXTENSIONS, RAW_EXTENSIONS
 from ..errors import DecodeError, NonLinearInputError, UnsupportedFormatError
 from ..stats.robust import MAD_TO_SD, median
-from .dng import attach_info, dng_info, linear_raw_image
+from .dng import attach_info, dng_compression_problem, dng_info, linear_raw_image
 from .image import LinearImage, Linearity, Metadata
 from .prefetch import take as take_prefetched
 from .raw_metadata import exiv2_metadata, matrix_tuple, oiio_primaries_matrix, positive, tiff_metadata
@@ -97,6 +97,9 @@ def load_linear(path, mode=None, *, assume_linear=False, assume_srgb=False, band
 # ====================================================================== RAW
 def _rawpy_error(path, exc):
     import rawpy  # lazy, as in _load_raw
+    why = dng_compression_problem(path) if path.lower().endswith(".dng") else None
+    if why:
+        return UnsupportedFormatError(f"{path}: {why}")
     if isinstance(exc, (rawpy.LibRawFileUnsupportedError,)):
         return UnsupportedFormatError(
             f"{path}: LibRaw does not recognise this file as a camera RAW "
@@ -343,10 +346,11 @@ def _load_oiio(path, mode, assume_linear, assume_srgb, band="luminance"):
         _check_pixel_budget(path, spec.width, spec.height, max(spec.nchannels, 1))
         fmt_name = inp.format_name().lower()
         pixels = inp.read_image(format="float")
-        if pixels is None:
-            raise DecodeError(f"{path}: cannot read the pixels "
-                              f"({' '.join(oiio.geterror().split())[:300]}); "
-                              "the file is probably truncated")
+        if pixels is None or inp.has_error:  # (a truncated JPEG reads as grey, with an error)
+            msg = " ".join(((inp.geterror() if inp.has_error else "") or oiio.geterror()).split())
+            raise DecodeError(f"{path}: cannot read all the pixels ({msg[:300]}); the file is "
+                              "probably truncated or corrupt")
+        primaries, primaries_source = oiio_primaries_matrix(spec.getattribute("chromaticities"))
         base = str(spec.format)
         meta = Metadata(
             exposure_time_s=positive(spec.getattribute("ExposureTime")),
@@ -356,9 +360,7 @@ def _load_oiio(path, mode, assume_linear, assume_srgb, band="luminance"):
             capture_time=_oiio_time(spec.getattribute("DateTime")),
             make=spec.getattribute("Make") or None,
             model=spec.getattribute("Model") or None,
-            xyz_to_camera=oiio_primaries_matrix(spec.getattribute("chromaticities")),
-            color_matrix_source=("the file's chromaticities" if spec.getattribute("chromaticities")
-                                 else "Rec. 709 primaries (the OpenEXR default)"),
+            xyz_to_camera=primaries, color_matrix_source=primaries_source,
         )
     finally:
         inp.close()
@@ -381,8 +383,10 @@ def _load_oiio(path, mode, assume_linear, assume_srgb, band="luminance"):
     else:
         # +inf overflowed (saturated); NaN and -inf hold no value at all
         sat = np.isposinf(color).any(axis=-1)
-        invalid = (np.isnan(color) | np.isneginf(color)).any(axis=-1)
-        color = np.where(np.isfinite(color), color, np.float32(0.0))
+        # NaN, -inf and finite values no linear image holds (their sums overflow)
+        huge = np.abs(color) > LARGEST_VALUE
+        invalid = (np.isnan(color) | np.isneginf(color) | (huge & np.isfinite(color))).any(axis=-1)
+        color = np.where(np.isfinite(color) & ~huge, color, np.float32(0.0))
     preview = None
     if color.shape[-1] == 3:
         lum, values_band = _single_channel(color, np.float32(1.0), band, meta)
@@ -410,6 +414,10 @@ def _code_step(base):
     bits = {"uint8": 8, "int8": 7, "uint16": 16, "int16": 15, "uint32": 32, "int32": 31}.get(base, 8)
     return 1.0 / (2 ** bits - 1)
 
+
+#: Values beyond this (1.0 = the file's white) are no light a camera or renderer records (50
+#: stops above white; float32 sums of them overflow): no value, left out, counted, flagged.
+LARGEST_VALUE = np.float32(1e15)
 
 #: Pixels more than this many noise standard deviations below zero are impossible in a
 #: linear image (noise straddles zero only near the black level): left out, counted, flagged.

@@ -32,7 +32,7 @@ from .dng_opcodes import DngGain, decode_opcodes
 from .image import LinearImage
 from .tiff_tags import _IfdReader
 
-__all__ = ["DngInfo", "BlackDelta", "dng_info", "read_raw_ifd_tags",
+__all__ = ["DngInfo", "BlackDelta", "dng_info", "dng_compression_problem", "read_raw_ifd_tags",
            "LINEAR_RAW", "attach_info", "linear_raw_image"]
 
 LINEAR_RAW = 34892
@@ -137,6 +137,25 @@ class DngInfo:
             frame, offset = tuple(stored_shape or frame), tuple(margins)
         return DngGain(ops, frame, offset=offset, scale=scale, cfa_planes=cfa,
                        source="; ".join(parts))
+
+
+#: DNG compressions LibRaw 0.22 reads (TIFF 6.0 / DNG 1.7 codes).
+LIBRAW_DNG_COMPRESSIONS = {1: "uncompressed", 7: "lossless JPEG", 8: "deflate",
+                           34892: "lossy JPEG"}
+COMPRESSION_NAMES = {52546: "JPEG XL", 34712: "JPEG 2000", 5: "LZW", 32773: "PackBits"}
+
+
+def dng_compression_problem(path):
+    """One line naming a DNG raw image's compression LibRaw cannot read, or None."""
+    try:
+        comp = read_raw_ifd_tags(path).get("Compression")
+    except (OSError, ValueError, struct.error):
+        return None
+    if not isinstance(comp, int) or comp in LIBRAW_DNG_COMPRESSIONS:
+        return None
+    name = COMPRESSION_NAMES.get(comp, "unknown")
+    return (f"the DNG's raw image uses compression {comp} ({name}), which LibRaw does not "
+            "read; convert it with Adobe DNG Converter (compatibility: lossless JPEG)")
 
 
 def dng_info(path):

@@ -25,6 +25,11 @@ def matrix_tuple(m):
     return tuple(tuple(float(v) for v in row) for row in np.asarray(m, dtype=float))
 
 
+#: A DNG ColorMatrix (XYZ -> camera, scaled so that white maps near 1) has entries of
+#: order 1; one beyond this is a broken tag, not a camera.
+MAX_MATRIX_ENTRY = 1e3
+
+
 def _dng_color_matrix(tags):
     """(matrix, source) from DNG ColorMatrix1/2 tags, blended at daylight; (None, None) if absent."""
     mats, temps = [], []
@@ -35,7 +40,10 @@ def _dng_color_matrix(tags):
         vals = [_rational(v) for v in _pairs(raw_cm)]
         if len(vals) != 9 or any(v is None or not math.isfinite(v) for v in vals):
             continue  # a 4-colour camera or a broken tag: no 3x3 matrix
-        mats.append(np.reshape(vals, (3, 3)))
+        m = np.reshape(vals, (3, 3))
+        if np.abs(m).max() > MAX_MATRIX_ENTRY or np.linalg.cond(m) > 1e8:
+            continue  # broken: a luminance from it would be off by its scale or its rank
+        mats.append(m)
         code = tags.get(f"CalibrationIlluminant{k}")
         temps.append(light_source_cct_k(code) if isinstance(code, int) else None)
     if not mats or not np.any(mats[0]):
@@ -176,12 +184,29 @@ _REC709_XY = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
 
 
 def oiio_primaries_matrix(chromaticities):
-    """XYZ -> RGB of an RGB space given as 8 CIE xy values (R, G, B, white); Rec. 709 by default."""
-    xy = list(chromaticities) if chromaticities else list(_REC709_XY)
-    if len(xy) != 8 or not all(math.isfinite(float(v)) for v in xy):
-        xy = list(_REC709_XY)
+    """(XYZ -> RGB, source) of an RGB space given as 8 CIE xy values (R, G, B, white).
+
+    Rec. 709 when the file has none; (None, reason) when the file's values cannot be
+    primaries (not 8 finite numbers, a y of 0, primaries on one line): the luminance
+    then falls back to the channel mix, flagged ``no_colour_matrix``.
+    """
+    if not chromaticities:
+        return oiio_primaries_matrix(_REC709_XY)[0], "Rec. 709 primaries (the OpenEXR default)"
+    try:
+        xy = [float(v) for v in chromaticities]
+    except (TypeError, ValueError):
+        xy = []
+    bad = "none: the file's chromaticities are not 8 finite CIE xy values"
+    if len(xy) != 8 or not all(math.isfinite(v) for v in xy):
+        return None, bad
+    if min(abs(y) for y in xy[1::2]) < 1e-6 or xy[7] <= 0:
+        return None, "none: the file's chromaticities have a y of 0 (a degenerate colour space)"
     prim = np.array([[x / y, 1.0, (1 - x - y) / y] for x, y in zip(xy[0:6:2], xy[1:6:2])]).T
-    wx, wy = xy[6], xy[7]
-    white = np.array([wx / wy, 1.0, (1 - wx - wy) / wy])
-    rgb_to_xyz = prim * np.linalg.solve(prim, white)[None, :]
-    return matrix_tuple(np.linalg.inv(rgb_to_xyz))
+    white = np.array([xy[6] / xy[7], 1.0, (1 - xy[6] - xy[7]) / xy[7]])
+    if np.linalg.cond(prim) > 1e8:
+        return None, "none: the file's chromaticities put the primaries on one line (degenerate)"
+    scale = np.linalg.solve(prim, white)
+    rgb_to_xyz = prim * scale[None, :]
+    if not np.all(np.isfinite(rgb_to_xyz)) or np.linalg.cond(rgb_to_xyz) > 1e8:
+        return None, "none: the file's chromaticities give a singular colour space"
+    return matrix_tuple(np.linalg.inv(rgb_to_xyz)), "the file's chromaticities"
