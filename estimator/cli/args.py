@@ -111,3 +111,68 @@ def date_type(text):
         return datetime.date.fromisoformat(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--date must be a day as YYYY-MM-DD, got {text!r}") from None
+
+
+# ------------------------------------------------- the penumbra's geometry
+#: The largest ground scale [m/px] (10 m a pixel: a satellite's view, not a shadow's).
+GROUND_SCALE_MAX = 10.0
+#: The occluder's height in pixels of the ground the geometry takes: below 1 px the edge is
+#: on the ground, above 1e9 px the penumbra's sums lose their precision. [px]
+OCCLUDER_PX_RANGE = (1.0, 1e9)
+
+
+def ground_points(text):
+    """argparse type of --ground-points X0,Y0,X1,Y1,M: the ground scale [m/px]."""
+    try:
+        x0, y0, x1, y1, dist = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--ground-points must be X0,Y0,X1,Y1,M, got {text!r}") from None
+    px = math.hypot(x1 - x0, y1 - y0)
+    if not (px > 0 and dist > 0 and math.isfinite(px) and math.isfinite(dist)):
+        raise argparse.ArgumentTypeError("--ground-points need two different points and a "
+                                         f"distance > 0 m, got {text!r}")
+    if not dist / px <= GROUND_SCALE_MAX:  # the bound --ground-scale has
+        raise argparse.ArgumentTypeError(
+            f"--ground-points give {dist / px:.4g} m/px ({dist:g} m over {px:.4g} px), more than "
+            f"the {GROUND_SCALE_MAX:g} m/px --ground-scale takes: check the points and the distance")
+    return dist / px
+
+
+def penumbra_args(args):
+    """The geometric estimate's inputs, or None; one without the other is refused."""
+    scale = args.ground_scale if args.ground_scale is not None else args.ground_points
+    if (args.occluder_height is None) != (scale is None):
+        raise UsageError("the penumbra's geometry needs both --occluder-height and "
+                         "--ground-scale (or --ground-points)")
+    if args.occluder_height is None:
+        if args.blur_px is not None or args.edge_azimuth is not None:
+            raise UsageError("--blur-px and --edge-azimuth are for the penumbra fit: give "
+                             "--occluder-height and --ground-scale too")
+        return None
+    if (args.edge_azimuth is None) != (args.sun_azimuth is None) and args.edge_azimuth is not None:
+        raise UsageError("--edge-azimuth projects the sun into the plane across the edge: give "
+                         "--sun-azimuth too")
+    height_px = args.occluder_height / scale
+    if not OCCLUDER_PX_RANGE[0] <= height_px <= OCCLUDER_PX_RANGE[1]:
+        raise UsageError(f"--occluder-height {args.occluder_height:g} m at {scale:.4g} m/px puts the "
+                         f"edge {height_px:.3g} px above the ground; the geometry needs "
+                         f"{OCCLUDER_PX_RANGE[0]:g} to {OCCLUDER_PX_RANGE[1]:g} px: check the height "
+                         "and the ground scale")
+    relative = (None if args.edge_azimuth is None
+                else math.radians(args.sun_azimuth - args.edge_azimuth))
+    return dict(occluder_height_m=args.occluder_height, ground_scale_m_per_px=scale,
+                blur_px=args.blur_px, sun_relative_azimuth_rad=relative)
+
+
+# ------------------------------------------------------------ argv
+def glue_negative_values(argv):
+    """``--lit -10,0,5,5`` -> ``--lit=-10,0,5,5``: argparse reads a value that starts with '-'
+    and is not a plain number as an option ("expected one argument"); a list of numbers after
+    an option is its value, and its own check then says what is wrong with it."""
+    out = list(argv)
+    for i in range(1, len(out)):
+        prev = out[i - 1]
+        if (prev is not None and prev.startswith("--") and "=" not in prev and prev != "--"
+                and re.fullmatch(r"-[0-9.][0-9.eE+-]*(,[0-9.eE+-]*)+", out[i])):
+            out[i - 1], out[i] = f"{prev}={out[i]}", None
+    return [a for a in out if a is not None]

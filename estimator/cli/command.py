@@ -12,13 +12,11 @@ work; so are the output paths (extension, folder, existing files).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import errno
 import io
 import math
 import os
-import re
 import sys
 import warnings
 
@@ -40,6 +38,7 @@ from .args import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
+    GROUND_SCALE_MAX,
     K_RANGE,
     K_TYPE,
     VIEW,
@@ -47,8 +46,11 @@ from .args import (
     UsageError,
     choice,
     date_type,
+    glue_negative_values,
+    ground_points,
     number,
     one_line,
+    penumbra_args,
     sky_type,
 )
 
@@ -113,7 +115,7 @@ def _penumbra_options(m):
                                                  lo_open=True),
                    metavar="M_PER_PX", help="ground distance per pixel of a photo looking "
                    "straight down at the surface [m/px]")
-    g.add_argument("--ground-points", type=_ground_points, metavar="X0,Y0,X1,Y1,M",
+    g.add_argument("--ground-points", type=ground_points, metavar="X0,Y0,X1,Y1,M",
                    help="two marked ground points (frame pixels) a known distance M apart [m]: "
                    "the ground scale")
     m.add_argument("--blur-px", type=number("the lens blur", 0, 1e3, "px"), metavar="PX",
@@ -123,29 +125,6 @@ def _penumbra_options(m):
                    "lit to the shadow side (towards the occluder), east of north: with "
                    "--sun-azimuth, the sun's zenith is projected into the plane across the edge "
                    "[deg]")
-
-
-#: The largest ground scale [m/px] (10 m a pixel: a satellite's view, not a shadow's).
-GROUND_SCALE_MAX = 10.0
-#: The occluder's height in pixels of the ground the geometry takes: below 1 px the edge is
-#: on the ground, above 1e9 px the penumbra's sums lose their precision. [px]
-OCCLUDER_PX_RANGE = (1.0, 1e9)
-
-
-def _ground_points(text):
-    try:
-        x0, y0, x1, y1, dist = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--ground-points must be X0,Y0,X1,Y1,M, got {text!r}") from None
-    px = math.hypot(x1 - x0, y1 - y0)
-    if not (px > 0 and dist > 0 and math.isfinite(px) and math.isfinite(dist)):
-        raise argparse.ArgumentTypeError("--ground-points need two different points and a "
-                                         f"distance > 0 m, got {text!r}")
-    if not dist / px <= GROUND_SCALE_MAX:  # the bound --ground-scale has
-        raise argparse.ArgumentTypeError(
-            f"--ground-points give {dist / px:.4g} m/px ({dist:g} m over {px:.4g} px), more than "
-            f"the {GROUND_SCALE_MAX:g} m/px --ground-scale takes: check the points and the distance")
-    return dist / px
 
 
 def _measure_options(m):
@@ -429,32 +408,6 @@ def scene_inputs(args):
         sky=getattr(args, "sky", "uniform"))
 
 
-def _penumbra_args(args):
-    """The geometric estimate's inputs, or None; one without the other is refused."""
-    scale = args.ground_scale if args.ground_scale is not None else args.ground_points
-    if (args.occluder_height is None) != (scale is None):
-        raise UsageError("the penumbra's geometry needs both --occluder-height and "
-                         "--ground-scale (or --ground-points)")
-    if args.occluder_height is None:
-        if args.blur_px is not None or args.edge_azimuth is not None:
-            raise UsageError("--blur-px and --edge-azimuth are for the penumbra fit: give "
-                             "--occluder-height and --ground-scale too")
-        return None
-    if (args.edge_azimuth is None) != (args.sun_azimuth is None) and args.edge_azimuth is not None:
-        raise UsageError("--edge-azimuth projects the sun into the plane across the edge: give "
-                         "--sun-azimuth too")
-    height_px = args.occluder_height / scale
-    if not OCCLUDER_PX_RANGE[0] <= height_px <= OCCLUDER_PX_RANGE[1]:
-        raise UsageError(f"--occluder-height {args.occluder_height:g} m at {scale:.4g} m/px puts the "
-                         f"edge {height_px:.3g} px above the ground; the geometry needs "
-                         f"{OCCLUDER_PX_RANGE[0]:g} to {OCCLUDER_PX_RANGE[1]:g} px: check the height "
-                         "and the ground scale")
-    relative = (None if args.edge_azimuth is None
-                else math.radians(args.sun_azimuth - args.edge_azimuth))
-    return dict(occluder_height_m=args.occluder_height, ground_scale_m_per_px=scale,
-                blur_px=args.blur_px, sun_relative_azimuth_rad=relative)
-
-
 def cmd_measure(args, out):
     _check_measure_args(args)  # before the decode: nothing is measured for a wrong option
     lit = [parse_rect(r) for r in args.lit] if args.lit else None
@@ -464,7 +417,7 @@ def cmd_measure(args, out):
                         luminance_ratio=args.luminance_ratio,
                         luminance_ratio_ci=args.luminance_ratio_ci, scene=scene_inputs(args),
                         assume_linear=args.assume_linear, assume_srgb=args.assume_srgb,
-                        vignetting=args.vignetting, flat=args.flat, penumbra=_penumbra_args(args),
+                        vignetting=args.vignetting, flat=args.flat, penumbra=penumbra_args(args),
                         ignore_gain_map=args.ignore_gain_map)
     _finish_measurement(res, args, out)
     return 0
@@ -528,7 +481,7 @@ def cmd_bench(args, out):
 
 def cmd_batch(args, out):
     _check_measure_args(args)
-    args.penumbra = _penumbra_args(args)
+    args.penumbra = penumbra_args(args)
     from ..batch import run as batch
     return batch.cmd_batch(args, out, scene_inputs(args))
 
@@ -540,7 +493,7 @@ def cmd_synth(args, out):
 
 def cmd_pick(args, out):
     from . import pick as cli_pick
-    return cli_pick.cmd_pick(args, out, _check_measure_args, scene_inputs, _penumbra_args)
+    return cli_pick.cmd_pick(args, out, _check_measure_args, scene_inputs, penumbra_args)
 
 
 HANDLERS = {"solve": cmd_solve, "measure": cmd_measure, "synth": cmd_synth, "demo": cmd_demo,
@@ -566,25 +519,12 @@ def _os_error(exc):
     return f"{where}{exc.strerror or exc}"
 
 
-def _glue_negative_values(argv):
-    """``--lit -10,0,5,5`` -> ``--lit=-10,0,5,5``: argparse reads a value that starts with '-'
-    and is not a plain number as an option ("expected one argument"); a list of numbers after
-    an option is its value, and its own check then says what is wrong with it."""
-    out = list(argv)
-    for i in range(1, len(out)):
-        prev = out[i - 1]
-        if (prev is not None and prev.startswith("--") and "=" not in prev and prev != "--"
-                and re.fullmatch(r"-[0-9.][0-9.eE+-]*(,[0-9.eE+-]*)+", out[i])):
-            out[i - 1], out[i] = f"{prev}={out[i]}", None
-    return [a for a in out if a is not None]
-
-
 def main(argv=None, out=None):
     """Run the CLI; return the exit code. Errors are one line on stderr, never a traceback."""
     out = out or sys.stdout
     command = "sunangle"
     try:
-        argv = _glue_negative_values(sys.argv[1:] if argv is None else list(argv))
+        argv = glue_negative_values(sys.argv[1:] if argv is None else list(argv))
         args = build_parser(argv[0] if argv and argv[0] in COMMANDS else None).parse_args(argv)
         if not args.command:
             build_parser().print_help(out)
