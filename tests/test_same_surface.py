@@ -6,6 +6,7 @@ surface in sun and in shade is known.
 """
 
 import io
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ import surface_scenes as S
 from estimator.cli.command import main
 from estimator.colour.spectral import luminance_weights
 from estimator.errors import SegmentationError
+from estimator.io.image import Metadata
 from estimator.measure import surface
 from estimator.measure.ratio import measure_ratio
 from estimator.measure.regions import find_regions
@@ -101,6 +103,41 @@ def test_specular_highlights_on_one_surface():
     bright = surface.same_surface(img, lit, shadow, region_tile_stats(img, lit, 16),
                                   region_tile_stats(img, shadow, 16), 0.2, 0.2, lit_clipped=36)
     assert bright.same
+
+
+def test_a_channel_clipped_by_exposure_is_not_specular():
+    # a red surface over-exposed: its red channel clips everywhere in the sun (no glints)
+    img = S.sun_and_shade("red")
+    m = measure_ratio(img, *_halves(img))
+    assert m.n_lit_saturated > 0.2 * (m.n_lit + m.n_lit_saturated)
+    assert m.surface.same and "different_surfaces" not in m.flag_names
+
+
+def _no_matrix(img):
+    return replace(img, metadata=Metadata())
+
+
+@pytest.mark.parametrize("material", ["neutral 5 (.70 D)", "foliage", "purple", "magenta",
+                                      "purplish blue"])
+def test_one_surface_without_a_colour_matrix_passes(material):
+    # the order of colours alone: the blue excess under the red one (x0.72-0.82 against
+    # x1.22-1.50 of the green's on these ColorChecker patches)
+    img = _no_matrix(S.sun_and_shade(material))
+    m = measure_ratio(img, *_halves(img))
+    assert "colour order" in m.surface.tested and m.surface.same
+    q = m.surface.excess_ratios
+    assert q[1] == pytest.approx(1.0) and q[0] > q[2]
+
+
+@pytest.mark.parametrize("left, right", [("neutral 8 (.23 D)", "dark skin"),
+                                         ("neutral 8 (.23 D)", "orange"), ("sky", "foliage")])
+def test_two_materials_without_a_colour_matrix(left, right):
+    img = _no_matrix(S.two_materials(left, right) if left != "sky" else S.render(
+        [(S.cols((H, W), 0, W // 2), "sky", "sun", 0.02),
+         (S.cols((H, W), W // 2, W), "foliage", "shade", 0.02)]))
+    m = measure_ratio(img, *_halves(img))
+    assert "different_surfaces" in m.flag_names
+    assert "only the order of colours is tested" in " ".join(m.surface.reasons)
 
 
 def test_the_excess_ratios_are_the_spectral_truth():

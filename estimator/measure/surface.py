@@ -9,7 +9,8 @@ colour shift
     ``r_c - b = q_c (r_Y - b)``, with ``q_c`` fixed by the colours of sun and sky through the
     photo's matrix (:func:`estimator.colour.spectral.channel_excess_ratios`; R above 1, B
     below). Sky, water (a mirror of the sky) or another material on one side breaks it:
-    sky over grass gives a blue ratio far above the red one.
+    sky over grass gives a blue ratio far above the red one. Without a matrix only that
+    order is tested (the blue excess may not pass the red by more than the margin).
 texture
     One material has the same albedo spread between tiles in sun and in shade; sky or calm
     water beside a textured ground differ several times over.
@@ -49,10 +50,11 @@ SURFACE_TEXTURE_GAP = 0.08
 #: Smallest excess of the luminance ratio over the no-sun ratio for the colour test: below,
 #: q is noise over noise (and `ratio_near_one` speaks). [unitless]
 MIN_EXCESS = 0.05
-#: Specular highlights: clipped pixels (at least this fraction of the lit region) where the
-#: brightest channel's mean lies more than SPECULAR_SIGMAS albedo spreads (at least 0.02)
-#: below white, so that no texture of the surface reaches it: glints of water, glass, metal.
-SPECULAR_MIN_FRACTION = 1e-4
+#: Specular highlights: clipped pixels (at least the first, at most the second fraction of
+#: the lit region) where the brightest channel's mean lies more than SPECULAR_SIGMAS albedo
+#: spreads (at least 0.02) below white, so that no texture of the surface reaches it: glints
+#: of water, glass, metal.
+SPECULAR_MIN_FRACTION, SPECULAR_MAX_FRACTION = 1e-4, 0.05
 SPECULAR_SIGMAS = 6.0
 #: A "lit" region this much darker than the shadow (log units, and 3 sd) is not in the sun.
 DARKER = 0.05
@@ -72,11 +74,13 @@ class SurfaceCheck:
     reasons : tuple of str
         Each failed test, for people.
     excess_ratios : (float, float, float) or None
-        Measured ``q_c`` of camera R, G, B (None: the colour test could not run).
+        Measured ``q_c`` of camera R, G, B (None: the colour test could not run), relative
+        to luminance's excess, or to green's without a colour matrix.
     band : ((3,), (3,)) or None
-        The one-surface band of ``q_c`` (daylight's, widened by SURFACE_Q_MARGIN).
+        The one-surface band of ``q_c`` (daylight's, widened by SURFACE_Q_MARGIN); None
+        without a colour matrix (only the order of colours is tested then).
     tested : tuple of str
-        The tests that ran (``colour``, ``texture``).
+        The tests that ran (``texture``, and ``colour`` or ``colour order``).
     """
 
     same: bool
@@ -116,11 +120,16 @@ def _colour_parts(image, stats, weights):
 
 
 def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
-    """((q (3,), band (lo, hi), sd (3,)) or None without a sun excess, r_Y, sd of log r_Y),
-    or None when the photo cannot tell (no colour matrix, no colour)."""
+    """((q (3,), band (lo, hi) or None, sd (3,)) or None without a sun excess, r_Y, sd of
+    log r_Y), or None when the photo cannot tell (no colour).
+
+    Without a colour matrix (a mosaic only: its channels are the camera's) the excess
+    ratios are the green's and there is no band, only the order of colours (see ORDER)."""
     w_rgb, _, matrix, fallback = rgb_weights("luminance", image.metadata)
     if matrix is None or fallback:
-        return None
+        if not image.is_mosaic:
+            return None
+        w_rgb, matrix = (0.0, 1.0, 0.0), None
     if image.is_mosaic:
         pl = _colour_parts(image, lit_stats, w_rgb)
         ps = _colour_parts(image, shadow_stats, w_rgb)
@@ -148,16 +157,40 @@ def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
     dq_rho = r_c / excess
     dq_y = r_y * no_sun * (1.0 - r_c / r_y) / excess ** 2
     sd = CORRELATION_INFLATION * np.sqrt(dq_rho ** 2 * var_log_rho + dq_y ** 2 * var_log_y)
+    if matrix is None:
+        return (q, None, sd), r_y, 0.0
     lo, hi = expected_excess_band(matrix)
     return (q, (lo - SURFACE_Q_MARGIN, hi + SURFACE_Q_MARGIN), sd), r_y, 0.0
 
 
-def _specular(lit_stats, texture_lit, n_clipped, n_lit):
-    """A reason when the lit region's clipped pixels can only be highlights, else None."""
-    if not n_clipped or n_clipped < SPECULAR_MIN_FRACTION * (n_clipped + n_lit):
+def _colour_reason(q, band, sd):
+    """Why the excess ratios `q` are not one surface's in sun and shade, or None."""
+    if band is None:  # no matrix: shade is bluer than sun for any surface and camera
+        if q[2] - q[0] > SURFACE_Q_MARGIN + 3 * math.hypot(sd[0], sd[2]):
+            return (f"the blue ratio's excess is x{q[2]:.2f} of the green's, the red's x{q[0]:.2f}: "
+                    "shade is bluer than sun on any surface, so the lit region is bluer than sun "
+                    "on the shadow's surface (no colour matrix: only the order of colours is "
+                    "tested): sky, water, or two materials")
+        return None
+    lo, hi = band
+    odd = [f"{name} x{q[k]:.2f} (one surface {lo[k]:.2f}-{hi[k]:.2f})"
+           for k, name in enumerate("RGB") if q[k] < lo[k] - 3 * sd[k] or q[k] > hi[k] + 3 * sd[k]]
+    if not odd:
+        return None
+    return ("the colour change from lit to shadow is not daylight's from sun to shade "
+            f"(channel excess {', '.join(odd)}): sky, water, or two materials")
+
+
+def _specular(lit_stats, shadow_stats, texture_lit, n_clipped, n_lit):
+    """A reason when the lit region's clipped pixels can only be highlights, else None.
+
+    Glints are sparse: a channel clipped throughout (a saturated colour over-exposed) or
+    clipping over SPECULAR_MAX_FRACTION of the region is exposure (`clipped` says so)."""
+    share = n_clipped / max(n_clipped + n_lit, 1)
+    if not SPECULAR_MIN_FRACTION <= share <= SPECULAR_MAX_FRACTION:
         return None
     counts = lit_stats.counts.sum(axis=1)
-    if not np.any(counts > 0):
+    if not np.all((counts > 0) | (shadow_stats.counts.sum(axis=1) == 0)) or not np.any(counts > 0):
         return None
     top = float(np.max(lit_stats.sums.sum(axis=1)[counts > 0] / counts[counts > 0]))
     if not 0 < top < math.exp(-SPECULAR_SIGMAS * max(texture_lit, 0.02)):
@@ -197,7 +230,7 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
         reasons.append(f"the {smooth} region is {big / max(small, 1e-3):.0f}x smoother (albedo "
                        f"spread {texture_lit:.3f} lit, {texture_shadow:.3f} shadow): sky, water "
                        "or another material")
-    if spec := _specular(lit_stats, texture_lit, lit_clipped, int(lit_stats.counts.sum())):
+    if spec := _specular(lit_stats, shadow_stats, texture_lit, lit_clipped, int(lit_stats.counts.sum())):
         reasons.append(spec)
     got = _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun)
     col, q, band = (got[0] if got else None), None, None
@@ -205,15 +238,12 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
         reasons.append(f"the lit region is darker than the shadow (ratio {got[1]:.3g}, below the "
                        f"no-sun ratio {no_sun:.3g}): the regions are swapped or not one surface")
     if col is not None:
-        tested.append("colour")
-        q, (lo, hi), sd = col
-        odd = [f"{name} x{q[k]:.2f} (one surface {lo[k]:.2f}-{hi[k]:.2f})"
-               for k, name in enumerate("RGB") if q[k] < lo[k] - 3 * sd[k] or q[k] > hi[k] + 3 * sd[k]]
-        if odd:
-            reasons.append("the colour change from lit to shadow is not daylight's from sun to "
-                           f"shade (channel excess {', '.join(odd)}): sky, water, or two "
-                           "materials")
-        q, band = tuple(float(v) for v in q), (tuple(lo), tuple(hi))
+        q, band, sd = col
+        tested.append("colour" if band is not None else "colour order")
+        if why := _colour_reason(q, band, sd):
+            reasons.append(why)
+        q = tuple(float(v) for v in q)
+        band = (tuple(band[0]), tuple(band[1])) if band is not None else None
     return SurfaceCheck(same=not reasons, reasons=tuple(reasons), excess_ratios=q, band=band,
                         tested=tuple(tested))
 
