@@ -304,13 +304,15 @@ def _tile_points(a0, a1, tile, parity, offset, maps, shape, axis):
 
 
 def _bilinear_grid(op, rows, cols, shape):
-    """A GainMap's gains (float64) at fractional pixel positions rows x cols."""
+    """A GainMap's gains (float32) at fractional pixel positions rows x cols: rows first on
+    the small map, then one gather per column (no BLAS: its threads fight the region
+    threads on a shared machine)."""
     g = op.gains[:, :, min(op.plane, op.gains.shape[2] - 1)].astype(np.float64)
     i0, i1, ty = _axis_weights(rows, shape[0], op.origin[0], op.spacing[0], g.shape[0])
     j0, j1, tx = _axis_weights(cols, shape[1], op.origin[1], op.spacing[1], g.shape[1])
-    ty, tx = ty.astype(np.float64), tx.astype(np.float64)
-    a = g[i0] * (1 - ty)[:, None] + g[i1] * ty[:, None]
-    return a[:, j0] * (1 - tx)[None, :] + a[:, j1] * tx[None, :]
+    ty = ty.astype(np.float64)[:, None]
+    a = (g[i0] * (1.0 - ty) + g[i1] * ty).astype(np.float32)
+    return a[:, j0] * (np.float32(1.0) - tx)[None, :] + a[:, j1] * tx[None, :]
 
 
 class DngGain:
@@ -395,14 +397,14 @@ class DngGain:
                 and not ((x0 + q + ox - op.area[1]) % op.pitch[1])]  # this CFA cell's maps
         py, wy = _tile_points(y0, y1, tile, p, oy, maps, self.frame, 0)
         px, wx = _tile_points(x0, x1, tile, q, ox, maps, self.frame, 1)
-        g = np.ones((py.size, px.size))
+        g = np.ones((py.size, px.size), np.float32)
         for op in maps:
             g *= _bilinear_grid(op, py.ravel(), px.ravel(), self.frame)
         for op in self.ops:
             if isinstance(op, FixVignetteRadial):
                 g *= op.radial_gain(op.r2_part(py.ravel(), 0, self.frame)[:, None]
                                     + op.r2_part(px.ravel(), 1, self.frame)[None, :])
-        inv = (1.0 / g).reshape(py.shape[0], py.shape[1], px.shape[0], px.shape[1])
+        inv = (np.float32(1.0) / g).reshape(py.shape[0], py.shape[1], px.shape[0], px.shape[1])
         return 1.0 / np.einsum("ai,aibj,bj->ab", wy, inv, wx)
 
     def points(self, ys, xs):
