@@ -238,6 +238,14 @@ def test_a_sun_larger_than_the_sky_names_the_inputs(capsys, argv, needle):
     assert "12.5664" not in err and "more than the whole sky" in err
 
 
+@pytest.mark.parametrize("extra", [["--ratio", "1e7"], ["--ratio", "5", "--sun-zenith", "89.9999"]])
+def test_synth_sun_larger_than_the_sky_names_the_inputs(tmp_path, capsys, extra):
+    code, out, err = run(["synth", "-o", tmp_path / "a.dng", "--spectrum", "grey", *extra], capsys)
+    refused(code, out, err, "more than the whole sky")
+    assert "12.5664" not in err and f"--ratio {float(extra[1]):g}" in err
+    assert listing(tmp_path) == []
+
+
 def test_measure_at_a_grazing_sun_names_the_angle(good, capsys):
     argv = ["measure", good / "ok.dng", "--regions", good / "ok.json", "--sun-zenith", "89.999999"]
     refused(*run(argv, capsys), "check the sun's angle")

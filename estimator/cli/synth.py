@@ -188,6 +188,10 @@ def synth_specs(args):
         omega = args.solid_angle
     elif args.ratio is not None:
         omega = sun_solid_angle(args.ratio, k, zen, vl, vs)
+        if not omega < 2 * math.pi:  # named in the inputs, not in the cap's 4*pi bound
+            raise UsageError(f"--ratio {args.ratio:g} with K {k:g} and the sun {math.degrees(zen):.10g} "
+                             f"deg from the zenith means a sun of {omega:.4g} sr, more than the "
+                             "whole sky (2*pi sr): give a smaller --ratio, a larger -K or a higher sun")
     radius = cap_half_angle(omega)
     if zen + radius >= math.radians(89.0):
         raise UsageError(f"--sun-zenith {math.degrees(zen):g} deg with a sun "
