@@ -150,6 +150,12 @@ def test_unknown_opcodes():
     # a non-optional opcode that changes values and is not applied (MapTable) is refused too
     with pytest.raises(UnknownOpcodeError, match="MapTable"):
         decode_opcodes({2: encode_opcode_list([Opcode(7, (1, 3, 0, 0), 0, b"")])})
+    # a lossy DNG's MapPolynomial in OpcodeList2 is LibRaw's to apply (lossy_dng_load_raw)
+    poly = encode_opcode_list([Opcode(8, (1, 3, 0, 0), 0, b"")])
+    with pytest.raises(UnknownOpcodeError):
+        decode_opcodes({2: poly})
+    assert decode_opcodes({2: poly}, libraw_applies=((2, 8),))[1] == (
+        "OpcodeList2 MapPolynomial (applied by LibRaw)",)
     # geometry and bad pixels are named and left alone
     _, names = decode_opcodes({1: encode_opcode_list([Opcode(1, (1, 3, 0, 0), 0, b"")])})
     assert names == ("OpcodeList1 WarpRectilinear (left alone: does not change a ratio)",)

@@ -170,7 +170,8 @@ def dng_info(path):
         return None
     lists = {k: tags[f"OpcodeList{k}"] for k in (1, 2, 3)
              if isinstance(tags.get(f"OpcodeList{k}"), (bytes, bytearray))}
-    gains, names = decode_opcodes(lists, path)
+    lossy = tags.get("Compression") == 34892  # LibRaw maps these through OpcodeList2's curves
+    gains, names = decode_opcodes(lists, path, ((2, 8),) if lossy else ())
     return DngInfo(names, gains, tags)
 
 

@@ -245,12 +245,14 @@ def fix_vignette_radial_opcode(k, cx=0.5, cy=0.5, flags=0):
 
 
 # --------------------------------------------------------------- applying
-def decode_opcodes(lists, path=""):
+def decode_opcodes(lists, path="", libraw_applies=()):
     """(gains, names): the GainMap/FixVignetteRadial opcodes of each list, and every opcode named.
 
     `lists` maps the list number (1, 2, 3) to its bytes. Non-optional opcodes that
     change values and that the tool does not apply raise :class:`UnknownOpcodeError`;
-    optional ones are named (``"MapTable (optional, not applied)"``).
+    optional ones are named (``"MapTable (optional, not applied)"``). `libraw_applies`
+    holds (list, id) pairs LibRaw applies itself (a lossy DNG's OpcodeList2
+    MapPolynomial, in LibRaw's ``lossy_dng_load_raw``).
     """
     gains, names = {}, []
     where = f"{path}: " if path else ""
@@ -261,6 +263,8 @@ def decode_opcodes(lists, path=""):
                 gains.setdefault(k, []).append(GainMap.from_params(op.params))
             elif op.id == 3:
                 gains.setdefault(k, []).append(FixVignetteRadial.from_params(op.params))
+            elif (k, op.id) in libraw_applies:
+                label += " (applied by LibRaw)"
             elif op.id in IGNORED_OPCODES:
                 label += " (left alone: does not change a ratio)"
             elif op.optional:
