@@ -10,15 +10,15 @@ import pytest
 rawpy = pytest.importorskip("rawpy")
 pytest.importorskip("pidng")
 
-from estimator.cli.command import main  # noqa: E402
-from estimator.io.decode import load_linear  # noqa: E402
-from estimator.io.dng import read_raw_ifd_tags  # noqa: E402
-from estimator.io.dng_opcodes import encode_opcode_list, gain_map_opcode  # noqa: E402
-from estimator.measure.regions import Rect  # noqa: E402
-from estimator.pipeline import measure_photo  # noqa: E402
-from estimator.synth import scenes as S  # noqa: E402
-from estimator.synth.dng_variants import DngVariant  # noqa: E402
-from estimator.synth.files import dng_bytes, write_scene  # noqa: E402
+from estimator.cli.command import main
+from estimator.io.decode import load_linear
+from estimator.io.dng import read_raw_ifd_tags
+from estimator.io.dng_opcodes import encode_opcode_list, gain_map_opcode
+from estimator.measure.regions import Rect
+from estimator.pipeline import measure_photo
+from estimator.synth import scenes as S
+from estimator.synth.dng_variants import DngVariant
+from estimator.synth.files import dng_bytes, write_scene
 
 CAM = S.CameraSpec()
 # a 3x corner fall-off (g = 1/3 at the corners); lit patch at the centre, shadow in a corner
@@ -175,7 +175,7 @@ def test_fast_path_equals_the_per_pixel_path(files, monkeypatch):
 
 
 def test_shading_without_a_map_is_flagged(files):
-    path, truth = files["plain_shaded"]
+    path, _ = files["plain_shaded"]
     res = measure_photo(path, lit=LIT, shadow=SHADOW)
     assert res.to_dict()["vignetting"] == "none" and res.to_dict()["dng_opcodes"] == []
     assert "illumination_gradient" in res.measurement.flag_names

@@ -165,4 +165,4 @@ def test_unknown_opcodes():
                                   HAND[:20] + b"\0" * 72])
 def test_malformed_lists_are_decode_errors(data):
     with pytest.raises(DecodeError):
-        gains, _ = decode_opcodes({2: data})
+        decode_opcodes({2: data})

@@ -126,7 +126,7 @@ def test_dng_with_a_broken_colour_matrix_is_not_used(tmp_path):
     _, data = _dng(tmp_path)
     (_, _, count, value, _), = [e for e in _entries(data) if e[0] == 50721]
     for k in range(count):
-        num, den = struct.unpack_from("<ii", data, value + 8 * k)
+        num, _ = struct.unpack_from("<ii", data, value + 8 * k)
         struct.pack_into("<ii", data, value + 8 * k, 1_000_000_000 if num else 0, 1)
     path, side = _patched(tmp_path, data, "cm")
     code, out = _run("measure", path, "--regions", side, "--json")

@@ -32,8 +32,16 @@ from .dng_opcodes import DngGain, decode_opcodes
 from .image import LinearImage
 from .tiff_tags import _IfdReader
 
-__all__ = ["DngInfo", "BlackDelta", "dng_info", "dng_compression_problem", "read_raw_ifd_tags",
-           "LINEAR_RAW", "attach_info", "linear_raw_image"]
+__all__ = [
+    "LINEAR_RAW",
+    "BlackDelta",
+    "DngInfo",
+    "attach_info",
+    "dng_compression_problem",
+    "dng_info",
+    "linear_raw_image",
+    "read_raw_ifd_tags",
+]
 
 LINEAR_RAW = 34892
 

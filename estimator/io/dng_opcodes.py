@@ -25,9 +25,20 @@ import numpy as np
 
 from ..errors import DecodeError
 
-__all__ = ["Opcode", "GainMap", "FixVignetteRadial", "DngGain", "parse_opcode_list",
-           "encode_opcode_list", "gain_map_opcode", "fix_vignette_radial_opcode", "OPCODE_NAMES",
-           "IGNORED_OPCODES", "UnknownOpcodeError", "decode_opcodes"]
+__all__ = [
+    "IGNORED_OPCODES",
+    "OPCODE_NAMES",
+    "DngGain",
+    "FixVignetteRadial",
+    "GainMap",
+    "Opcode",
+    "UnknownOpcodeError",
+    "decode_opcodes",
+    "encode_opcode_list",
+    "fix_vignette_radial_opcode",
+    "gain_map_opcode",
+    "parse_opcode_list",
+]
 
 #: Opcode ids of the DNG specification 1.7 (chapter 7).
 OPCODE_NAMES = {1: "WarpRectilinear", 2: "WarpFisheye", 3: "FixVignetteRadial",

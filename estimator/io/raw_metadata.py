@@ -12,8 +12,15 @@ import numpy as np
 from ..colour.spectral import interpolate_color_matrix, light_source_cct_k
 from .tiff_tags import read_tiff_tags
 
-__all__ = ["tiff_metadata", "exiv2_metadata", "matrix_tuple", "positive", "oiio_primaries_matrix",
-           "EXIV2_FIELDS", "DAYLIGHT_CCT_K"]
+__all__ = [
+    "DAYLIGHT_CCT_K",
+    "EXIV2_FIELDS",
+    "exiv2_metadata",
+    "matrix_tuple",
+    "oiio_primaries_matrix",
+    "positive",
+    "tiff_metadata",
+]
 
 
 #: Scene temperature at which a DNG's two colour matrices are blended: D55, the

@@ -26,7 +26,7 @@ from ..io.dng_opcodes import (
     gain_map_opcode,
 )
 
-__all__ = ["DngVariant", "GAIN_MAP_KINDS", "variant_dng_args", "radial_shading"]
+__all__ = ["GAIN_MAP_KINDS", "DngVariant", "radial_shading", "variant_dng_args"]
 
 GAIN_MAP_KINDS = ("opcodelist2", "opcodelist3", "radial")
 
@@ -155,8 +155,7 @@ def variant_dng_args(scene, variant):
     if variant.gain_map or (variant.linear_raw and scene.spec.vignetting > 0):
         lists, extra = _maps(variant, scene.spec, counts.shape[:2])
         if extra is not None:
-            counts = _shade(counts, black if not variant.linear_raw else black,
-                            white, extra if counts.ndim == 2 else extra[..., None])
+            counts = _shade(counts, black, white, extra if counts.ndim == 2 else extra[..., None])
     if variant.unknown_opcode:
         flags = FLAG_OPTIONAL if variant.unknown_opcode == "optional" else 0
         lists.setdefault(2, []).append(Opcode(99, (1, 7, 0, 0), flags, b"\x00" * 8))
