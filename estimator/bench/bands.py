@@ -10,6 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..colour import spectral as sp
 from ..colour.bands import BANDS
 from ..errors import EstimatorError
 from ..pipeline import measure_photo
@@ -94,8 +95,6 @@ def spread_calibration(cameras=BAYER_CAMERAS, zeniths_deg=(0, 10, 20, 30, 40, 50
         Per camera: ``dq_min``, ``dq_median``, ``dq_max``, ``max_abs_error``,
         ``max_error_per_spread`` and ``p95_error_per_spread``.
     """
-    from ..colour import spectral as sp
-
     wl = sp.WAVELENGTHS_NM
     pairs = [sp.daylight_spectra(list(zeniths_deg), aerosol_turbidity_500nm=t, ozone_atm_cm=o,
                                  precipitable_water_cm=w, wavelengths_nm=wl)

@@ -145,9 +145,10 @@ def penumbra_args(args):
         raise UsageError("the penumbra's geometry needs both --occluder-height and "
                          "--ground-scale (or --ground-points)")
     if args.occluder_height is None:
-        if args.blur_px is not None or args.edge_azimuth is not None:
-            raise UsageError("--blur-px and --edge-azimuth are for the penumbra fit: give "
-                             "--occluder-height and --ground-scale too")
+        if (args.blur_px is not None or args.edge_azimuth is not None
+                or getattr(args, "limb_darkening", None) is not None):
+            raise UsageError("--blur-px, --edge-azimuth and --limb-darkening are for the penumbra "
+                             "fit: give --occluder-height and --ground-scale too")
         return None
     if (args.edge_azimuth is None) != (args.sun_azimuth is None) and args.edge_azimuth is not None:
         raise UsageError("--edge-azimuth projects the sun into the plane across the edge: give "
@@ -160,8 +161,10 @@ def penumbra_args(args):
                          "and the ground scale")
     relative = (None if args.edge_azimuth is None
                 else math.radians(args.sun_azimuth - args.edge_azimuth))
+    u = getattr(args, "limb_darkening", None)
     return dict(occluder_height_m=args.occluder_height, ground_scale_m_per_px=scale,
-                blur_px=args.blur_px, sun_relative_azimuth_rad=relative)
+                blur_px=args.blur_px, sun_relative_azimuth_rad=relative,
+                **({} if u is None else {"limb_darkening": u}))
 
 
 # ------------------------------------------------------------ argv

@@ -120,6 +120,10 @@ def _penumbra_options(m):
                    "the ground scale")
     m.add_argument("--blur-px", type=number("the lens blur", 0, 1e3, "px"), metavar="PX",
                    help="lens blur (Gaussian sd) when known; default: fitted with the penumbra")
+    m.add_argument("--limb-darkening", type=number("the limb darkening", 0, 1), metavar="U",
+                   help="linear limb-darkening coefficient of the disk for the penumbra fit "
+                   "(default 0.6, the visible sun, Neckel & Labs 1994; 0 for a uniform disk); "
+                   "the interval allows the true u +-0.2 around it")
     m.add_argument("--edge-azimuth", type=number("the edge azimuth", -360, 360, **DEG),
                    metavar="DEG", help="azimuth of the direction across the shadow edge from the "
                    "lit to the shadow side (towards the occluder), east of north: with "

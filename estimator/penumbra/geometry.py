@@ -16,6 +16,8 @@ import numpy as np
 
 from ..errors import RegionError
 from .profile import (
+    U_VISIBLE,
+    U_VISIBLE_RANGE,
     find_edge,
     fit_penumbra,
     geometric_solid_angle,
@@ -56,6 +58,7 @@ class GeometricEstimate:
             "geometric_angular_diameter_ci_deg": [math.degrees(2 * v) for v in ci] if ci else None,
             "penumbra_width_px": self.fit.width_px * self.pitch_px,
             "penumbra_blur_px": self.fit.blur_px * self.pitch_px,
+            "penumbra_limb_darkening": self.fit.model_args["u"],
             "implied_luminance_ratio": self.implied_luminance_ratio,
             "implied_luminance_ratio_ci": (list(self.implied_luminance_ratio_ci)
                                            if self.implied_luminance_ratio_ci else None),
@@ -88,7 +91,8 @@ def edge_luminance(image, lit, shadow, weights):
 
 
 def geometric_estimate(image, lit, shadow, measurement, estimate, model, *, occluder_height_m,
-                       ground_scale_m_per_px, blur_px=None, sun_relative_azimuth_rad=None):
+                       ground_scale_m_per_px, blur_px=None, sun_relative_azimuth_rad=None,
+                       limb_darkening=U_VISIBLE, limb_darkening_range=U_VISIBLE_RANGE):
     """Fit the penumbra between the regions; the solid angle, implied K and their flags.
 
     Parameters
@@ -112,7 +116,14 @@ def geometric_estimate(image, lit, shadow, measurement, estimate, model, *, occl
         (towards the occluder): the sun's zenith is then projected into the plane across
         the edge, and the disk's apparent width corrected (else the sun is taken to lie in
         that plane). [rad]
+    limb_darkening, limb_darkening_range : float
+        The linear limb-darkening coefficient u the fit uses (default 0.6, the visible disk
+        [Neckel & Labs 1994]; 0 for a uniform disk) and how far the truth may be from it
+        (+-, default 0.2: a band anywhere in the visible), added to the interval. [unitless]
     """
+    if not 0.0 <= limb_darkening <= 1.0 or not 0.0 <= limb_darkening_range <= 1.0:
+        raise RegionError(f"the limb darkening must be in [0, 1] (0.6 for the visible sun, 0 "
+                          f"for a uniform disk), got {limb_darkening!r} +- {limb_darkening_range!r}")
     if not (occluder_height_m > 0 and ground_scale_m_per_px > 0):
         raise RegionError("the occluder height and the ground scale must both be > 0")
     band = measurement.band
@@ -127,7 +138,8 @@ def geometric_estimate(image, lit, shadow, measurement, estimate, model, *, occl
         theta, cos_lat = sun_in_edge_plane(model.incidence_rad, sun_relative_azimuth_rad)
     fit = fit_penumbra(profile, H=occluder_height_m, theta=theta,
                        ground_scale=ground_scale_m_per_px * pitch,
-                       blur_px=None if blur_px is None else blur_px / pitch)
+                       blur_px=None if blur_px is None else blur_px / pitch, u=limb_darkening,
+                       u_range=limb_darkening_range)
     flags = tuple(edge.flags) + tuple(f for f in fit.flags if f.name not in
                                       {g.name for g in edge.flags})
     if fit.alpha_rad is None:

@@ -42,7 +42,7 @@ from ..measure.flags import Flag
 from ..stats.robust import t_quantile
 
 __all__ = ["U_VISIBLE", "MIN_WIDTH_PX", "MAX_BLUR_FRACTION", "GIVEN_BLUR_FRACTION",
-           "STRAIGHT_FRACTION", "SLOPE_T", "SLOPE_MIN_EFFECT", "penumbra_width",
+           "STRAIGHT_FRACTION", "SLOPE_T", "SLOPE_MIN_EFFECT", "U_VISIBLE_RANGE", "penumbra_width",
            "sun_in_edge_plane", "disk_offset", "disk_visible_fraction_ld", "edge_profile",
            "render_edge", "Profile", "measure_profile", "EdgeEstimate", "find_edge", "PenumbraFit",
            "fit_penumbra", "geometric_solid_angle", "implied_luminance_ratio",
@@ -50,6 +50,11 @@ __all__ = ["U_VISIBLE", "MIN_WIDTH_PX", "MAX_BLUR_FRACTION", "GIVEN_BLUR_FRACTIO
 
 #: Linear limb-darkening coefficient of the visible solar disk (~550 nm) [1].
 U_VISIBLE = 0.6
+#: Its range for a photo's band, +-: the linear-law u of [1] falls from about 0.75 in the
+#: blue to 0.55 in the red, so a camera's luminance (or one channel) may sit anywhere in
+#: 0.4-0.8. A bound, not a standard deviation: its effect on alpha (the fit's response to
+#: u moved by the whole range, either way) is added to the interval linearly.
+U_VISIBLE_RANGE = 0.2
 #: Narrowest penumbra fitted [px]: below it the pixel box and bins (1/12 px^2 each) hold
 #: as much of the profile's spread as the sun does. Fitted blur (sd) / width above which
 #: blur and penumbra trade off (penumbra sd ~w/4.2; errors reach 5-10%, docs table);
@@ -498,9 +503,20 @@ def _fit_flags(prob, p, width, blur):
     return flags + _plateau_flags(prob, p, frac), excess
 
 
+def _u_shift(prob, p, A, jac, u_range):
+    """Largest move of alpha [rad] when u moves by +-`u_range` (within [0, 1]): the fit's
+    linear response ``-(J^T J)^-1 J^T dr`` to the whole change of the curve."""
+    moves = [0.0]
+    for u in (max(prob.u - u_range, 0.0), min(prob.u + u_range, 1.0)):
+        if u != prob.u:
+            dr = (edge_profile(prob.x, **{**prob.args(p), "u": u}) - prob.curve(p)) / prob.se
+            moves.append(abs(float((A @ (jac.T @ dr))[1])))
+    return max(moves)
+
+
 def fit_penumbra(profile, *, H, theta, ground_scale, u=U_VISIBLE, blur_px=None, blur_sd_px=0.0,
                  confidence=0.95, H_rel_sd=0.0, scale_rel_sd=0.0, theta_sd_rad=0.0,
-                 check_interval=True):
+                 check_interval=True, u_range=U_VISIBLE_RANGE):
     """Fit the sun's angular radius to a measured penumbra profile.
 
     Weighted least squares of :func:`edge_profile` (pixel box and bin spread added to the
@@ -520,6 +536,9 @@ def fit_penumbra(profile, *, H, theta, ground_scale, u=U_VISIBLE, blur_px=None, 
         Two-sided confidence; compute the profile-likelihood interval (4-16 refits).
     H_rel_sd, scale_rel_sd, theta_sd_rad : float
         Relative sd of H and of the scale [unitless]; sd of theta [rad].
+    u_range : float
+        How far the true limb darkening may be from `u`, +- [unitless]; default
+        :data:`U_VISIBLE_RANGE` (a band anywhere in the visible); 0 for a known disk.
 
     Returns
     -------
@@ -544,7 +563,9 @@ def fit_penumbra(profile, *, H, theta, ground_scale, u=U_VISIBLE, blur_px=None, 
     rel = (H_rel_sd, scale_rel_sd, (sm - sp) / (sp + sm) / p[1] * theta_sd_rad,  # fixed width;
            (blur_px or 0.0) * blur_sd_px / (var_s * width ** 2 / 4))  # fixed total variance
     sys = tq * p[1] * math.hypot(*rel)
-    ci = (max(p[1] - math.hypot(p[1] - lo, sys), 0.0), p[1] + math.hypot(hi - p[1], sys))
+    shift = _u_shift(prob, p, A, r.jac, u_range) if u_range else 0.0  # a bound: added linearly
+    ci = (max(p[1] - math.hypot(p[1] - lo, sys) - shift, 0.0),
+          p[1] + math.hypot(hi - p[1], sys) + shift)
     blur = math.sqrt(p[4]) if blur_px is None else float(blur_px)
     flags, excess = _fit_flags(prob, p, width, blur)
     bad = any(f.name == "penumbra_unresolved" for f in flags)
