@@ -6,8 +6,9 @@ from .._lazy import attach
 __getattr__, __dir__, __all__ = attach(__name__, {
     "ratio": ["measure_ratio", "RatioMeasurement", "ChannelRatio"],
     "estimators": ["METHODS", "Estimator", "EstimatorInput", "Estimate", "register"],
-    "regions": ["Rect", "Polygon", "MaskRegion", "find_regions", "load_regions_file",
-                "to_window_mask", "AutoRegions"],
+    "regions": ["Rect", "Polygon", "MaskRegion", "load_regions_file", "to_window_mask"],
+    "finder": ["find_regions", "AutoRegions"],
+    "surface": ["same_surface", "SurfaceCheck"],
     "tiles": ["WindowMask", "TileStats"],
     "illumination": ["fit_illumination"],
     "flags": ["Flag"],

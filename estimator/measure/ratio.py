@@ -314,8 +314,7 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     flags = measurement_flags(image, ls, ss, result, ci, snr, tex_l, tex_s, no_sun, est,
                               excluded_clipped)
     flags += colour_flags(image, bnd, ratio, channels, no_sun, lit)
-    surface = same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun,
-                           lit_clipped=ls.n_saturated + excluded_clipped)
+    surface = same_surface(image, lit, shadow, lc, sc, tex_l, tex_s, no_sun, excluded_clipped)
     flags += surface_flags(surface)
     flags += illumination_flags(illum, est, result.log_ratio)
     flags += gradient_confounded(illum, widened) if est.models_gradient else []

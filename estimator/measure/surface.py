@@ -216,7 +216,8 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
     no_sun : float
         The ratio without sun, V_lit / V_shadow.
     lit_clipped : int
-        Clipped pixels of (or next to) the lit region, left out of its statistics.
+        Clipped pixels next to the lit region that a region finder left out (those inside
+        it are `lit_stats.n_saturated`).
 
     Returns
     -------
@@ -230,7 +231,8 @@ def same_surface(image, lit, shadow, lit_stats, shadow_stats, texture_lit, textu
         reasons.append(f"the {smooth} region is {big / max(small, 1e-3):.0f}x smoother (albedo "
                        f"spread {texture_lit:.3f} lit, {texture_shadow:.3f} shadow): sky, water "
                        "or another material")
-    if spec := _specular(lit_stats, shadow_stats, texture_lit, lit_clipped, int(lit_stats.counts.sum())):
+    if spec := _specular(lit_stats, shadow_stats, texture_lit, lit_clipped + lit_stats.n_saturated,
+                         int(lit_stats.counts.sum())):
         reasons.append(spec)
     got = _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun)
     col, q, band = (got[0] if got else None), None, None
