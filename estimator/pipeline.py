@@ -10,10 +10,12 @@ from .constants import RAW_EXTENSIONS, TEXTBOOK_LUMINANCE_RATIO
 from .errors import EstimatorError, RegionError
 from .io.decode import exiv2_metadata, load_linear
 from .measure import estimators
-from .measure.flags import implausible, imprecise, occluder_reflection, sky_view_gradient
+from .measure.flags import (implausible, imprecise, occluder_hides_sky, occluder_reflection,
+                            sky_view_gradient)
 from .measure.ratio import measure_ratio
 from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
+from .scene.footprint import footprint_bias, footprint_geometry, footprint_model
 from .scene.model import SceneInputs, choose_scene_model, resolve_scene_model, solve
 from .scene.sun import real_sun_from_metadata
 
@@ -115,7 +117,8 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
                    + tuple(occluder_reflection(meas.ratio, model.sky_view_lit, model.sky_view_shadow,
                                                model.occluder_view, model.occluder_albedo))
                    + tuple(sky_view_gradient(method, meas.ratio, model.sky_view_lit,
-                                             model.sky_view_shadow, model.fraction_spread)))
+                                             model.sky_view_shadow, model.fraction_spread))
+                   + tuple(_hidden_sky(meas.ratio, model, image, shadow, penumbra)))
     geo = None
     if penumbra:
         from .penumbra.geometry import geometric_estimate  # optional feature: loaded when asked for
@@ -199,11 +202,36 @@ def measure_photo(path, *, lit=None, shadow=None, regions_file=None, auto=False,
     else:
         lit_wm = to_window_mask(lit, image.frame_shape, image.scale, "lit")
         shadow_wm = to_window_mask(shadow, image.frame_shape, image.scale, "shadow")
+    if scene.footprint is not None:
+        model = _footprint(scene, image, shadow_wm, lit_wm, penumbra, found)
     return measure_image(image, lit_wm, shadow_wm, method=method, luminance_ratio=luminance_ratio,
                          luminance_ratio_ci=luminance_ratio_ci, model=model,
                          region_source=source, auto=found, truth=truth, band=band,
                          vignetting=vignetting_used, penumbra=penumbra,
                          real_sun=real_sun_from_metadata(image.metadata, scene.utc_offset))
+
+
+def _footprint(scene, image, shadow, lit, penumbra, found):
+    """Footprint mode's model: the shadow region as a plate at the occluder's height."""
+    if not penumbra or scene.geometry:
+        raise EstimatorError("--footprint needs --occluder-height and --ground-scale (or "
+                             "--ground-points), and no geometry in the regions file")
+    # --auto leaves a band along the edge out of the shadow: the footprint gets it back
+    band = scene.footprint + (found.band_blocks * found.block * image.scale if found is not None
+                              else 0.0)
+    return footprint_model(image, scene, shadow, lit, penumbra, band)
+
+
+def _hidden_sky(ratio, model, image, shadow, penumbra):
+    """`occluder_hides_sky` for a scene with the occluder's height and scale but no geometry."""
+    if not penumbra or model.view_factor_shadow is not None or model.name == "sky_view":
+        return []
+    geo = footprint_geometry(shadow, image.scale, penumbra["ground_scale_m_per_px"],
+                             penumbra["occluder_height_m"])
+    zen = model.incidence_rad if model.incidence_source != "assumed" else 0.0
+    fs, biases = footprint_bias(ratio, geo, zen)
+    plate = geo["shadow"]["plate"]
+    return occluder_hides_sky(fs, biases, (plate["width"], plate["length"]), plate["height"])
 
 
 #: Vignetting corrections `measure_photo` knows.

@@ -118,6 +118,11 @@ def _penumbra_options(m):
     g.add_argument("--ground-points", type=ground_points, metavar="X0,Y0,X1,Y1,M",
                    help="two marked ground points (frame pixels) a known distance M apart [m]: "
                    "the ground scale")
+    m.add_argument("--footprint", nargs="?", const=0.0, default=None, metavar="MARGIN_PX",
+                   type=number("the footprint margin", 0, 1e5, "px"),
+                   help="the occluder is a plate-like object at --occluder-height shaped like "
+                   "the shadow region grown by MARGIN_PX (default 0: a region over the whole "
+                   "shadow; --auto's edge band is added back): the sky it hides is corrected")
     m.add_argument("--blur-px", type=number("the lens blur", 0, 1e3, "px"), metavar="PX",
                    help="lens blur (Gaussian sd) when known; default: fitted with the penumbra")
     m.add_argument("--limb-darkening", type=number("the limb darkening", 0, 1), metavar="U",
@@ -409,7 +414,7 @@ def scene_inputs(args):
         surface_azimuth_rad=math.radians(args.surface_azimuth or 0.0),
         sky_view_lit=args.sky_view_lit, sky_view_shadow=args.sky_view_shadow,
         utc_offset=parse_utc_offset(args.utc_offset) if args.utc_offset else None,
-        sky=getattr(args, "sky", "uniform"))
+        sky=getattr(args, "sky", "uniform"), footprint=getattr(args, "footprint", None))
 
 
 def cmd_measure(args, out):

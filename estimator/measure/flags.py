@@ -23,7 +23,7 @@ __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "FIT_CONFOUNDED", "gradient_confounded",
            "implausible", "PLAUSIBLE_SUN_FACTOR",
            "occluder_reflection", "REFLECTION_VIEW", "REFLECTION_FACE", "REFLECTION_ALBEDO",
-           "sky_view_gradient", "SKY_GRADIENT"]
+           "sky_view_gradient", "SKY_GRADIENT", "occluder_hides_sky", "HIDDEN_SKY_BIAS"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
 #: fewer than 10 tiles the cluster variance has under 9 degrees of freedom.
@@ -342,6 +342,25 @@ def sky_view_gradient(method, ratio, fraction_lit, fraction_shadow, spread):
                  f"{spread[0]:.3f} across the lit region (a gradient of sky view, not of "
                  f"material): --method {method} reads {part}, where F is not the area mean, "
                  f"so its answer can be off by up to {100 * worst:.0f}%; use --method mean")]
+
+
+#: Bias of the textbook answer (1%) from the sky a plate-like occluder of the shadow's
+#: footprint hides, above which `occluder_hides_sky` is raised (docs/physics.md section 7).
+HIDDEN_SKY_BIAS = 0.01
+
+
+def occluder_hides_sky(fractions, biases, size_m, height_m):
+    """`occluder_hides_sky` when a plate of the shadow's footprint (size_m = (w, l)) at
+    height_m would bias the answer by over HIDDEN_SKY_BIAS under a uniform or a clear sky."""
+    if not max(biases) > HIDDEN_SKY_BIAS:
+        return []
+    return [Flag("occluder_hides_sky",
+                 f"the shadow is {size_m[0]:.2g} x {size_m[1]:.2g} m under an occluder "
+                 f"{height_m:.2g} m high: if it is plate-like it hides {100 * (1 - fractions[0]):.1f}% "
+                 f"of a uniform sky and {100 * (1 - fractions[1]):.1f}% of a clear sky's light "
+                 f"from the shadow, and the answer is {100 * biases[0]:+.1f}% to "
+                 f"{100 * biases[1]:+.1f}% high: give --footprint (with --sky clear on a clear "
+                 "day), or describe the occluder in the regions file's geometry")]
 
 
 def imprecise(estimate):

@@ -62,6 +62,7 @@ class SceneInputs:
     utc_offset: object = None
     geometry: dict | None = None
     sky: str = "uniform"
+    footprint: float | None = None  # footprint mode: the shadow region grown by this [px]
 
 
 @dataclass(frozen=True)
@@ -345,7 +346,7 @@ def _view_factors(scene, image):
         return scene.sky_view_lit, scene.sky_view_shadow, "given", None
     geometry = scene.geometry or {}
     if not ("lit" in geometry or "shadow" in geometry):
-        if scene.sky != "uniform":
+        if scene.sky != "uniform" and scene.footprint is None:
             raise EstimatorError(f"--sky {scene.sky} matters only with an occluder geometry in "
                                  "the regions file (what the occluder hides of that sky); add "
                                  "one (docs/physics.md) or drop --sky")
