@@ -166,3 +166,14 @@ def test_unknown_opcodes():
 def test_malformed_lists_are_decode_errors(data):
     with pytest.raises(DecodeError):
         decode_opcodes({2: data})
+
+
+def test_a_map_per_colour_plane_on_a_mosaic_is_the_planes_mean():
+    """OpcodeList3 maps per colour (for demosaiced RGB) on a CFA frame: their mean per pixel."""
+    g = np.stack([np.full((2, 2), 1.0), np.full((2, 2), 2.0), np.full((2, 2), 4.0)], axis=2)
+    op = GainMap.from_params(gain_map_opcode(g, area=(0, 0, 8, 8), planes=3).params)
+    gain = DngGain([op], (8, 8), cfa_planes=True)
+    assert np.allclose(gain.factor(0, 8, 0, 8), 7.0 / 3.0)
+    assert np.allclose(gain.tile_factors(0, 8, 0, 8, 4, 0, 1), 7.0 / 3.0)
+    # demosaiced data (rgb mode): the planes' mean too
+    assert np.allclose(DngGain([op], (8, 8)).factor(0, 8, 0, 8), 7.0 / 3.0)

@@ -17,6 +17,7 @@ indices clamped at the map's edges, bilinear between map points;
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 from dataclasses import dataclass
@@ -330,6 +331,17 @@ def _bilinear_grid(op, rows, cols, shape):
     return a[:, j0] * (np.float32(1.0) - tx)[None, :] + a[:, j1] * tx[None, :]
 
 
+def _one_plane(op):
+    """A GainMap for a single-plane (CFA) image: the mean of the planes it modifies (a DJI
+    OpcodeList3 map per colour, meant for demosaiced RGB); other opcodes as they are."""
+    if not isinstance(op, GainMap) or op.gains.shape[2] == 1:
+        return op
+    lo = min(op.plane, op.gains.shape[2] - 1)
+    hi = min(op.plane + max(op.planes, 1), op.gains.shape[2])
+    mean = op.gains[:, :, lo:max(hi, lo + 1)].mean(axis=2, keepdims=True).astype(np.float32)
+    return dataclasses.replace(op, gains=mean, plane=0, planes=1)
+
+
 class DngGain:
     """The lens-shading correction of a DNG's opcodes for :class:`estimator.io.image.LinearImage`.
 
@@ -344,6 +356,9 @@ class DngGain:
     rel_sd = 0.0  # the file's own map: no uncertainty of its own is known
 
     def __init__(self, ops, frame, *, offset=(0, 0), scale=1, cfa_planes=False, source=""):
+        # the data have one plane (a mosaic, or the band's single value of demosaiced RGB):
+        # a map per colour plane becomes their mean
+        ops = [_one_plane(op) for op in ops]
         self.ops, self.frame, self.offset, self.scale = tuple(ops), tuple(frame), offset, scale
         self.cfa_planes = cfa_planes
         self.source = source
