@@ -14,7 +14,7 @@ import socket
 
 from ..errors import BatchInputError
 from .results import optional_module
-from .workers import error_row
+from .workers import error_row, keep_freed_memory
 
 __all__ = ["DASK_SCHEMES", "check_scheduler", "dask_client", "run_dask"]
 
@@ -61,6 +61,10 @@ def run_dask(paths, options, scheduler, measure):
     own = isinstance(scheduler, str)
     client = dask_client(scheduler) if own else scheduler
     futures = {}
+    with contextlib.suppress(Exception):  # a worker that cannot: it measures all the same
+        # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=64 kB: each 24 MP photo's ~50 MB buffers
+        # would be fresh zero-filled mappings (0.63 against 0.36 s a photo, measured here)
+        client.run(keep_freed_memory)
     try:
         with client.as_current():  # the futures find their client without a global default
             batch = client.map(measure, paths, options=options, pure=False)

@@ -227,8 +227,8 @@ def measure_row(path, options=None):
 #: measure's advice, and what batch (which takes no --lit/--shadow/--regions/--auto) says.
 _BATCH_ADVICE = ((re.compile(r"give --lit and --shadow(?: rectangles)?(?:, --regions FILE,? or "
                              r"--auto)?"),
-                  "draw the regions in the photo's sidecar (sunangle pick) or give "
-                  "--regions-from FILE"),
+                  ("draw the regions in the photo's sidecar (sunangle pick) or give "
+                   "--regions-from FILE")),
                  (re.compile(r"--regions FILE"), "--regions-from FILE"),
                  (re.compile(r"(?<![\w-])--auto\b"), "--regions-from auto"))
 
@@ -432,8 +432,8 @@ def run_batch(inputs, results, options=None, *, workers=None, scheduler=None, re
         raise BatchInputError("no photos among the inputs (looked for "
                               + " ".join(sorted(PHOTO_EXTENSIONS)[:6]) + " ... files)")
     client = dask_client(scheduler) if isinstance(scheduler, str) else scheduler
-    run = dict(workers=workers, scheduler=client, photo_timeout=photo_timeout,
-               fork=fork_workers)
+    run = {"workers": workers, "scheduler": client, "photo_timeout": photo_timeout,
+           "fork": fork_workers}
     try:
         rows, new, todo = _write_rows(store, photos, options, run, progress)
     finally:

@@ -264,6 +264,10 @@ class _Pool:
         if not slot.ready:
             self.start_failed(slot)
             return []
+        if slot.proc.exitcode in _STOPPED:  # stopped from outside (a terminal's hangup, a
+            self.todo.extendleft(reversed(slot.flight))  # kill): its photos are not to blame
+            self.replace()
+            return []
         rows = []
         if len(slot.flight) == 1:
             path = slot.flight[0][0]
@@ -310,6 +314,10 @@ class _Pool:
             if proc.is_alive():
                 proc.kill()
                 proc.join(timeout=5)
+
+
+#: Exit codes of a worker stopped by a signal sent to it (or its process group).
+_STOPPED = frozenset(-int(sig) for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT))
 
 
 def _how(code):
