@@ -104,8 +104,9 @@ def coverage_rows(widths_px=(10, 20, 50, 100), blur_fractions=(0.0, 0.1, 0.2, 0.
                            "covered": False, "half_width": float("nan")}
                     if fit.alpha_rad is not None:
                         lo, hi = fit.alpha_ci_rad
-                        row.update(error=fit.alpha_rad / alpha - 1, covered=lo <= alpha <= hi,
-                                   half_width=(hi - lo) / 2 / alpha)
+                        row.update(error=float(fit.alpha_rad / alpha - 1),
+                                   covered=bool(lo <= alpha <= hi),
+                                   half_width=float((hi - lo) / 2 / alpha))
                     out.append(row)
     return out
 
