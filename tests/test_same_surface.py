@@ -13,10 +13,11 @@ import pytest
 import surface_scenes as S
 
 from estimator.cli.command import main
-from estimator.colour.spectral import luminance_weights
+from estimator.colour.spectral import luminance_weights, spectral_scene
 from estimator.errors import SegmentationError
 from estimator.io.image import Metadata
 from estimator.measure import surface
+from estimator.measure.flags import expected_excess_band
 from estimator.measure.ratio import measure_ratio
 from estimator.measure.regions import find_regions
 from estimator.measure.tiles import WindowMask, region_tile_stats
@@ -138,6 +139,20 @@ def test_two_materials_without_a_colour_matrix(left, right):
     m = measure_ratio(img, *_halves(img))
     assert "different_surfaces" in m.flag_names
     assert "only the order of colours is tested" in " ".join(m.surface.reasons)
+
+
+@pytest.mark.parametrize("zenith, turbidity", [(30, 0.1), (80, 0.6), (85, 0.05), (85, 0.6)])
+def test_a_grey_under_a_low_sun_is_one_surface(zenith, turbidity):
+    # SPCTRL2 sun and sky through the Nikon: a low, hazy sun is redder than the flags'
+    # daylight corners (zenith <= 70 deg), q_R up to 1.73 and q_B down to 0.14 at 85 deg
+    sc = spectral_scene(zenith, S.CAMERA, "neutral 5 (.70 D)", illuminance_ratio=4.0,
+                        aerosol_turbidity_500nm=turbidity)
+    q = (sc.channel_ratios - 1) / (sc.camera_luminance_ratio - 1)
+    lo, hi = surface.one_surface_band(sc.xyz_to_camera)
+    assert np.all(q > lo) and np.all(q < hi)
+    if zenith == 85 and turbidity == 0.6:  # the daylight band alone would call it two materials
+        lo0, hi0 = expected_excess_band(sc.xyz_to_camera)
+        assert np.any(q > hi0 + surface.SURFACE_Q_MARGIN) or np.any(q < lo0 - surface.SURFACE_Q_MARGIN)
 
 
 def test_the_excess_ratios_are_the_spectral_truth():

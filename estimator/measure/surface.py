@@ -31,17 +31,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..colour.bands import rgb_weights
+from ..colour.spectral import channel_excess_ratios, xy_to_xyz
 from ..errors import SegmentationError
 from .flags import MIXED_TEXTURE, Flag, expected_excess_band
 from .tiles import coarsen, texture
 
-__all__ = ["SurfaceCheck", "SURFACE_Q_MARGIN", "SURFACE_TEXTURE_RATIO", "SURFACE_TEXTURE_GAP",
+__all__ = ["SurfaceCheck", "one_surface_band", "LOW_SUN_PAIRS_XY", "SURFACE_Q_MARGIN", "SURFACE_TEXTURE_RATIO", "SURFACE_TEXTURE_GAP",
            "same_surface", "surface_flags", "refuse_unless_one_surface", "check_found"]
 
-#: Widening of the daylight excess-ratio band (``flags.expected_excess_band``) for one
-#: surface: the 25 ColorChecker patches (2 cameras, sun at 0/40/70 deg, SPCTRL2) lie within
-#: 0.15 of the neutral band (blue and purple, through a Sigma's sensitivities). [unitless]
+#: Widening of the daylight excess-ratio band (``flags.expected_excess_band``, with the low
+#: sun's) for one surface: the 25 ColorChecker patches (3 cameras, sun at 0-70 deg, SPCTRL2)
+#: lie within 0.15 of the neutral band (blue and purple, through a Sigma's sensitivities),
+#: and inside the widened band up to 80 deg at turbidities 0.05-0.6. [unitless]
 SURFACE_Q_MARGIN = 0.25
+#: A low sun (SPCTRL2 direct and diffuse xy at zenith 85 deg, turbidity 0.05 and 0.6): redder
+#: than the flags' daylight corners (zenith 0-70 deg), it pushes q_R up and q_B down; the
+#: one-surface band holds it, so a grey at sunset passes (up to 85 deg; beyond, a hazy sun
+#: 2 deg high reaches q_R 2.5 and may be flagged).
+LOW_SUN_PAIRS_XY = (((0.4344, 0.4194), (0.2663, 0.2815)), ((0.5441, 0.4147), (0.2985, 0.3063)))
 #: Texture (albedo spread, log units) of one region this many times the other's, and by at
 #: least SURFACE_TEXTURE_GAP, is not one material: sunlit grass shows about twice the spread
 #: of shaded grass (its blades' shadows), sky or calm water beside ground ten times.
@@ -159,8 +166,17 @@ def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
     sd = CORRELATION_INFLATION * np.sqrt(dq_rho ** 2 * var_log_rho + dq_y ** 2 * var_log_y)
     if matrix is None:
         return (q, None, sd), r_y, 0.0
+    return (q, one_surface_band(matrix), sd), r_y, 0.0
+
+
+def one_surface_band(matrix):
+    """(lo, hi) of the excess ratios of one surface in sun and shade through `matrix`: the
+    daylight band of the flags and the low sun's, widened by SURFACE_Q_MARGIN."""
     lo, hi = expected_excess_band(matrix)
-    return (q, (lo - SURFACE_Q_MARGIN, hi + SURFACE_Q_MARGIN), sd), r_y, 0.0
+    low = np.array([channel_excess_ratios(matrix, xy_to_xyz(d), xy_to_xyz(s_))
+                    for d, s_ in LOW_SUN_PAIRS_XY])
+    return (np.minimum(lo, low.min(axis=0)) - SURFACE_Q_MARGIN,
+            np.maximum(hi, low.max(axis=0)) + SURFACE_Q_MARGIN)
 
 
 def _colour_reason(q, band, sd):
