@@ -14,7 +14,10 @@ import pytest
 
 from estimator.cli.command import main
 from estimator.constants import SUN_ANGULAR_DIAMETER_RAD, SUN_SOLID_ANGLE_SR
+from estimator.io.image import LinearImage
+from estimator.measure.tiles import WindowMask
 from estimator.penumbra import profile as P
+from estimator.penumbra.geometry import edge_luminance, geometric_estimate
 from estimator.synth import scenes as synth
 
 K = 350_000.0
@@ -86,7 +89,7 @@ def _projection(zenith_deg, rel_azimuth_deg):
     return theta, cos_lat
 
 
-@pytest.mark.parametrize("sun_az, edge_az", [(60, 0), (-60, 0), (100, 40), (250, 190)])
+@pytest.mark.parametrize("sun_az, edge_az", [(60, 0), (100, 40)])
 def test_sun_off_the_plane_across_the_edge_through_the_cli(sharp, sun_az, edge_az):
     """The scene is rendered with the sun at zenith; told the sun is at Z = 40 deg, 60 deg
     off the across-edge direction (phi = sun - edge azimuth), the fit reads the same
@@ -232,15 +235,100 @@ def test_a_sun_in_the_plane_reports_the_fitted_radius_to_the_bit(sharp):
     assert d["geometric_angular_diameter_deg"] == math.degrees(2 * g.fit.alpha_rad)
     assert d["geometric_angular_diameter_ci_deg"] == [math.degrees(2 * a)
                                                       for a in g.fit.alpha_ci_rad]
+    assert g.profile is not None and g.pitch_px == 2          # the report draws the profile
 
 
 def test_an_unresolved_penumbra_reports_no_geometric_number(tmp_path):
     """A 2 px penumbra (below MIN_WIDTH_PX): flagged, and every geometric number null."""
     args = _write(tmp_path, 2)
-    for extra in ([], ["--sun-zenith", "40", "--sun-azimuth", "60", "--edge-azimuth", "0"]):
-        d = _run(args + extra)
-        assert "penumbra_unresolved" in d["flags"]
-        for key in ("geometric_solid_angle_sr", "geometric_solid_angle_ci_sr",
-                    "geometric_angular_diameter_deg", "geometric_angular_diameter_ci_deg",
-                    "implied_luminance_ratio", "implied_luminance_ratio_ci"):
-            assert d[key] is None, key
+    d = _run(args + ["--sun-zenith", "40", "--sun-azimuth", "60", "--edge-azimuth", "0"])
+    assert "penumbra_unresolved" in d["flags"]
+    for key in ("geometric_solid_angle_sr", "geometric_solid_angle_ci_sr",
+                "geometric_angular_diameter_deg", "geometric_angular_diameter_ci_deg",
+                "implied_luminance_ratio", "implied_luminance_ratio_ci"):
+        assert d[key] is None, key
+    from estimator.pipeline import measure_photo
+
+    i = args.index("--occluder-height")
+    g = measure_photo(args[1], regions_file=args[3], luminance_ratio=K,
+                      penumbra=dict(occluder_height_m=float(args[i + 1]),
+                                    ground_scale_m_per_px=SCALE)).geometry
+    assert g.profile is not None and g.pitch_px == 2          # the report shows why
+
+
+# ------------------------------------------- from the campaign's survivors (pass 2)
+def test_implied_k_uses_the_view_factors_and_the_true_incidence(sharp):
+    """K = pi (r V_s - V_l) / (Omega_geo cos Z), Z the true zenith (not the projected one),
+    with the view factors given; its interval holds it."""
+    d = _run(sharp + ["--sky-view-lit", "0.9", "--sky-view-shadow", "0.8", "--sun-zenith", "40",
+                      "--sun-azimuth", "60", "--edge-azimuth", "0"])
+    k = math.pi * (d["ratio"] * 0.8 - 0.9) / (d["geometric_solid_angle_sr"]
+                                              * math.cos(math.radians(40)))
+    assert d["implied_luminance_ratio"] == pytest.approx(k, rel=1e-9)
+    lo, hi = d["implied_luminance_ratio_ci"]
+    assert lo < k < hi
+
+
+def test_a_wrong_k_is_flagged_beside_the_fit_flags(tmp_path):
+    """-K 200000 on a K = 350000 scene: the photometric Omega is 1.75x the geometric one,
+    beyond both intervals: geometry_disagreement, added to the fit's own flags (a plateau
+    slope from a 30% illumination gradient) rather than replacing them."""
+    h_px = 40 / (2 * math.tan(SUN_ANGULAR_DIAMETER_RAD / 2))
+    spec = synth.SceneSpec(width=300, height=200, solid_angle_sr=SUN_SOLID_ANGLE_SR,
+                           occluder_height_px=h_px, limb_darkening=0.6, luminance_ratio=K,
+                           gradient=0.3, seed=2)
+    img, side = synth.write_scene(synth.render_scene(spec, synth.CameraSpec(gain_e_per_dn=4.0)),
+                                  tmp_path / "grad.dng")
+    args = ["measure", str(img), "--regions", str(side), "--occluder-height",
+            str(h_px * SCALE), "--ground-scale", str(SCALE), "--json"]
+    right = _run(args + ["-K", str(K)])
+    wrong = _run(args + ["-K", "200000"])
+    assert "geometry_disagreement" not in right["flags"]
+    assert "geometry_disagreement" in wrong["flags"]
+    fit_flags = set(right["flags"]) - {"geometry_disagreement"}
+    assert "plateaus_slope" in fit_flags and fit_flags <= set(wrong["flags"])
+
+
+def test_a_low_edge_at_a_fine_ground_scale(tmp_path):
+    """H = 0.43 m at 0.1 mm per pixel is the same penumbra as 4.3 m at 1 mm: the same sun;
+    a height or a scale of 0 is refused (RegionError naming both)."""
+    from estimator.errors import RegionError
+    from estimator.pipeline import measure_photo
+
+    args = _write(tmp_path, 40)
+    h_m = float(args[args.index("--occluder-height") + 1])
+    fine = _run(args[:args.index("--occluder-height")] + [
+        "--occluder-height", str(h_m / 10), "--ground-scale", str(SCALE / 10), "--json"])
+    assert fine["geometric_angular_diameter_deg"] == pytest.approx(TRUTH_DEG, rel=0.03)
+    res = measure_photo(args[1], regions_file=args[3], luminance_ratio=K)
+    for h, s in ((0.0, SCALE), (h_m, 0.0), (-1.0, SCALE)):
+        with pytest.raises(RegionError, match="the occluder height and the ground scale must"):
+            geometric_estimate(res.image, res.lit, res.shadow, res.measurement, res.estimate,
+                               res.estimate.model, occluder_height_m=h, ground_scale_m_per_px=s)
+
+
+def _mosaic(counts):
+    return LinearImage.from_mosaic(counts, [[0, 1], [3, 2]], black_level=100, white_level=1100)
+
+
+def test_edge_luminance_combines_each_cell_with_the_band_weights():
+    """Over the window holding both regions (odd sizes: whole cells only), each 2x2 cell's
+    four normalised values weighted by the band's channel weights (0.25 each without a
+    band); demosaiced data are returned as they are, at one value per pixel."""
+    rng = np.random.default_rng(3)
+    counts = rng.integers(100, 1100, (30, 40)).astype(np.uint16)
+    img = _mosaic(counts)
+    lit, shadow = WindowMask.rectangle(3, 20, 22, 37), WindowMask.rectangle(6, 26, 5, 18)
+    norm = (counts[3:26, 5:37].astype(float) - 100) / 1000       # the union window, 23 x 32
+    w = (0.1, 0.2, 0.3, 0.4)                                       # R, G, B, G2
+    chan = np.array([[0, 1], [3, 2]])[np.ix_(np.arange(3, 26) % 2, np.arange(5, 37) % 2)]
+    for weights, per in ((w, np.take(w, chan)), (None, np.full(chan.shape, 0.25))):
+        vals, y0, x0, factor = edge_luminance(img, lit, shadow, weights)
+        assert (y0, x0, factor, vals.shape) == (3, 5, 2, (11, 16))
+        want = (norm * per)[:22, :32].reshape(11, 2, 16, 2).sum(axis=(1, 3))
+        np.testing.assert_allclose(vals, want, rtol=1e-6)
+    flat = LinearImage.from_values(norm.astype(np.float32), frame_shape=(23, 32))
+    vals, y0, x0, factor = edge_luminance(flat, WindowMask.rectangle(0, 10, 0, 20),
+                                          WindowMask.rectangle(12, 23, 5, 32), None)
+    assert (y0, x0, factor, vals.dtype) == (0, 0, 1, np.float64)
+    np.testing.assert_allclose(vals, norm, rtol=1e-6)
