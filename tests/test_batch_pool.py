@@ -176,3 +176,44 @@ def test_the_summary_says_which_flags_kept_photos_out():
     assert combine(rows[1:2]) is None
     assert "kept out by coloured_surface (1 photo)" in why_not_combined(rows[1:2])
     assert why_not_combined([]) == "no ok photo to combine"
+
+
+def _children(pid):
+    """Process ids whose parent is `pid` (Linux /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_forked_workers_end_with_their_killed_parent_and_release_results(photos, tmp_path):
+    from batch_hold import copy_folder, held_batch, wait_for_rows
+
+    from estimator.cli.command import main
+    folder = copy_folder(photos, tmp_path / "photos")
+    out = tmp_path / "r.csv"
+    proc = held_batch([folder, "-o", out], tmp_path / "hold", name="p02.dng")  # the default
+    wait_for_rows(out, 2)
+    kids = _children(proc.pid)
+    assert kids  # its worker process(es)
+    proc.kill()  # SIGKILL: no cleanup in the parent
+    proc.wait(timeout=30)  # (its pipes: open while a worker holds them)
+    os.unlink(tmp_path / "hold")
+    deadline = time.monotonic() + 30
+    while any(os.path.exists(f"/proc/{k}") and open(f"/proc/{k}/stat").read().split()[2] != "Z"
+              for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    # a forked worker that kept the parent's end of its pipe, or RESULTS' descriptor, would
+    # wait for its next photo forever and keep RESULTS locked
+    assert not [k for k in kids if os.path.exists(f"/proc/{k}")
+                and open(f"/proc/{k}/stat").read().split()[2] != "Z"]
+    proc.communicate(timeout=30)
+    assert main(["batch", str(folder), "-o", str(out), "--resume", "--workers", "1"]) == 0

@@ -32,6 +32,7 @@ import json
 import math
 import os
 import tempfile
+import weakref
 
 try:
     import fcntl
@@ -379,6 +380,8 @@ class ResultsFile:
                 raise OutputExistsError(f"{p}: is a symbolic link; give the file itself")
         check_output([self.path], force=True, what="RESULTS")  # folder there and writable
         self.rows, self._done, self._fh = [], set(), None
+        ref = weakref.ref(self)  # a forked worker must not hold RESULTS (nor its lock)
+        os.register_at_fork(after_in_child=lambda: (f := ref()) is not None and f._forget())
         self._running = self._finished = self._created = False
 
     def check_report(self, report, replace):
@@ -401,6 +404,14 @@ class ResultsFile:
             except Exception:  # noqa: BLE001 - the journal still holds every row
                 pass
         self._close()
+
+    def _forget(self):
+        """In a forked child: close this copy of the descriptor (never unlock: the lock
+        is the parent's, shared by the copies)."""
+        if self._fh is not None:
+            with contextlib.suppress(OSError, ValueError):
+                self._fh.close()  # (close(2) only: no flush is pending, no unlock)
+            self._fh = None
 
     def _close(self):
         if self._fh is not None:

@@ -29,6 +29,7 @@ import sys
 import threading
 import time
 import warnings
+import weakref
 from multiprocessing.connection import wait as _wait_ready
 
 from ..errors import EstimatorError
@@ -177,6 +178,9 @@ class _Pool:
         self.leaving = []   # retired workers, exiting (joined at the end: ~40 ms each)
         self.any_ready = False
         self.failed_starts = 0
+        self.starting = None  # the parent's end of the pipe of the worker being started
+        ref = weakref.ref(self)
+        os.register_at_fork(after_in_child=lambda: _forget_in_child(ref))
 
     def start(self):
         # fork only a process with one thread that never loaded LibRaw (its OpenMP pool and
@@ -187,8 +191,10 @@ class _Pool:
         here, there = ctx.Pipe()
         proc = ctx.Process(target=_worker_main, args=(there, self.options, self.measure),
                            daemon=True, name="sunangle-batch-worker")
+        self.starting = here
         with _one_thread_per_worker():
             proc.start()
+        self.starting = None
         there.close()
         self.busy[here] = _Slot(proc, method)
         self.feed(here)
@@ -318,6 +324,18 @@ class _Pool:
 
 #: Exit codes of a worker stopped by a signal sent to it (or its process group).
 _STOPPED = frozenset(-int(sig) for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT))
+
+
+def _forget_in_child(ref):
+    """In a forked worker: close the parent's ends of the workers' pipes, its own included
+    (held, they would keep a worker from seeing EOF when the parent dies)."""
+    pool = ref()
+    if pool is None:
+        return
+    for conn in [*pool.busy, pool.starting]:
+        if conn is not None:
+            with contextlib.suppress(OSError):
+                conn.close()
 
 
 def _how(code):
