@@ -28,10 +28,20 @@ def photos(tmp_path_factory):
 
 
 def _hangs_on_p02(path, options):
-    """measure_row, except that the decoder 'hangs' (sleeps) on p02.dng."""
-    if path.endswith("p02.dng"):
-        time.sleep(600)
-    return measure_row(path, options)
+    """measure_row in a worker whose decoder hangs (sleeps 10 minutes) on p02.dng."""
+    from estimator import pipeline
+    real = pipeline.load_linear
+
+    def decoder(p, *args, **kw):
+        if p.endswith("p02.dng"):
+            time.sleep(600)
+        return real(p, *args, **kw)
+
+    pipeline.load_linear = decoder
+    try:
+        return measure_row(path, options)
+    finally:
+        pipeline.load_linear = real
 
 
 def test_a_photo_that_hangs_the_decoder_is_an_error_row_within_its_limit(photos):
