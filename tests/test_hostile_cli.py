@@ -365,7 +365,7 @@ def test_auto_refusal_names_only_the_failed_criteria(small, failing, passing):
     import numpy as np
 
     from estimator.errors import SegmentationError
-    from estimator.measure import regions
+    from estimator.measure import finder as regions
     rng = np.random.default_rng(0)
     vals = np.concatenate([rng.normal(0.0, 0.3, 1000), rng.normal(5.0, 0.3, small)])
     if failing is None:
