@@ -326,11 +326,17 @@ def cores():
 
 
 def _memory_workers():
-    """Workers the free memory holds (WORKER_MEMORY each), or None when unknown."""
+    """Workers the available memory holds (WORKER_MEMORY each), or None when unknown.
+    Linux's MemAvailable counts the page cache the kernel can drop; free pages do not."""
     try:
-        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
+        with open("/proc/meminfo") as f:
+            kib = next(int(line.split()[1]) for line in f if line.startswith("MemAvailable:"))
+        free = kib * 1024
+    except (OSError, StopIteration, ValueError, IndexError):
+        try:
+            free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
     return max(1, free // WORKER_MEMORY)
 
 
