@@ -381,7 +381,7 @@ class ResultsFile:
         check_output([self.path], force=True, what="RESULTS")  # folder there and writable
         self.rows, self._done, self._fh = [], set(), None
         ref = weakref.ref(self)  # a forked worker must not hold RESULTS (nor its lock)
-        os.register_at_fork(after_in_child=lambda: (f := ref()) is not None and f._forget())
+        os.register_at_fork(after_in_child=lambda: (f := ref()) is not None and f.close_in_child())
         self._running = self._finished = self._created = False
 
     def check_report(self, report, replace):
@@ -405,7 +405,7 @@ class ResultsFile:
                 pass
         self._close()
 
-    def _forget(self):
+    def close_in_child(self):
         """In a forked child: close this copy of the descriptor (never unlock: the lock
         is the parent's, shared by the copies)."""
         if self._fh is not None:
