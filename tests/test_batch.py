@@ -325,7 +325,7 @@ def test_combined_estimate_is_the_inverse_variance_mean_with_a_chi_square_test()
     assert math.log(hi / lo) / 2 == pytest.approx(1.959964 * se, rel=1e-5)
     lo, hi = c.solid_angle_ci_sr  # the 3% systematic is added once, not averaged away
     assert math.log(hi / lo) / 2 == pytest.approx(1.959964 * math.hypot(se, 0.03), rel=1e-5)
-    assert c.excluded == {"failed": 1, "flagged": 1, "no interval": 0}
+    assert c.excluded == {"failed": 1, "flagged": 1, "no interval": 0, "duplicate": 0}
     assert "consistent" in c.describe() and "1 flagged" in c.describe()
 
 

@@ -227,3 +227,16 @@ def test_forked_workers_end_with_their_killed_parent_and_release_results(photos,
                 and open(f"/proc/{k}/stat").read().split()[2] != "Z"]
     proc.communicate(timeout=30)
     assert main(["batch", str(folder), "-o", str(out), "--resume", "--workers", "1"]) == 0
+
+
+def test_copies_of_one_photo_count_once_in_the_combined_estimate(photos, tmp_path):
+    from batch_hold import copy_folder
+    folder = copy_folder(photos, tmp_path / "photos")
+    for i in range(3):  # three more names of p00's bytes, as a backup copy would be
+        (folder / f"copy{i}.dng").write_bytes((photos / "p00.dng").read_bytes())
+        (folder / f"copy{i}.json").write_bytes((photos / "p00.json").read_bytes())
+    s = run_batch([folder], tmp_path / "r.csv", workers=1)
+    alone = run_batch([photos], tmp_path / "alone.csv", workers=1)
+    assert s.n_ok == N + 3 and s.combined.n == N and s.combined.excluded["duplicate"] == 3
+    assert s.combined.solid_angle_ci_sr == alone.combined.solid_angle_ci_sr  # not narrower
+    assert "3 duplicate" in s.combined.describe()

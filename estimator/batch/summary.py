@@ -85,7 +85,9 @@ class Combined:
         sqrt(chi2/df) when the photos disagree (p < P_CONSISTENT): the factor
         applied to the statistical error; 1 otherwise.
     excluded : dict
-        Rows left out, by reason: ``failed``, ``flagged``, ``no interval``.
+        Rows left out, by reason: ``failed``, ``flagged``, ``no interval``, ``duplicate``
+        (a copy of a photo already in: the same size and the same numbers to the last bit,
+        which two photos never give; counting it would narrow the interval falsely).
     paths : tuple of str
         The photos combined.
     kept_out_by : dict
@@ -167,12 +169,19 @@ def _log_errors(r, z):
     return math.log(om), se_stat, (math.log(hi) - math.log(lo)) / (2 * z)
 
 
+def _same_data(row):
+    """What two copies of one photo share, to the last bit (two photos never do): the file's
+    size and the measurement's numbers."""
+    return tuple(row[k] for k in ("size", "ratio", "log_ratio_se_statistical", "n_lit",
+                                  "n_shadow", "solid_angle_sr"))
+
+
 def _sort_out(rows, allowed, z):
     """(used [(x, se, tot)], their paths, excluded counts, kept_out_by, n_allowed)."""
     ignore = COMBINE_IGNORES | set(allowed)
-    excluded = {"failed": 0, "flagged": 0, "no interval": 0}
+    excluded = {"failed": 0, "flagged": 0, "no interval": 0, "duplicate": 0}
     kept_out = collections.Counter()
-    used, paths, n_allowed = [], [], 0
+    used, paths, n_allowed, seen = [], [], 0, set()
     for r in rows:
         flags = _flags(r) if r["status"] == "ok" else set()
         if r["status"] != "ok":
@@ -182,7 +191,10 @@ def _sort_out(rows, allowed, z):
             kept_out.update(sorted(flags - ignore))
         elif (e := _log_errors(r, z)) is None:
             excluded["no interval"] += 1
+        elif (key := _same_data(r)) in seen:  # a copy of a photo is not a second photo
+            excluded["duplicate"] += 1
         else:
+            seen.add(key)
             used.append(e)
             paths.append(r["path"])
             n_allowed += bool(flags & set(allowed))
