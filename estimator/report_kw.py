@@ -22,7 +22,7 @@ __all__ = ["kw_panel", "kw_points"]
 
 #: Okabe-Ito colours, the same roles as ``estimator.report.COLORS``.
 COLORS = {"photo": "#0072B2", "penumbra": "#CC79A7", "sun": "#E69F00", "k": "#56B4E9",
-          "sun_point": "#D55E00"}
+          "sun_point": "#D55E00", "sky": "#009E73"}
 _PHOTO, _PENUMBRA = COLORS["photo"], COLORS["penumbra"]
 
 
@@ -108,11 +108,17 @@ def _err(value, ci):
     return None if not ci else [[value - ci[0]], [ci[1] - value]]
 
 
-def kw_panel(ax, result, *, legend=True):
-    """Draw the K-Omega picture of one result on `ax`; returns :func:`kw_points`' dict."""
+def kw_panel(ax, result, *, legend=True, clear_sky=None):
+    """Draw the K-Omega picture of one result on `ax`; returns :func:`kw_points`' dict.
+
+    `clear_sky`: an :class:`estimator.colour.clearsky.ClearSkyBand` for the photo's sun
+    height, drawn as the K band clear skies give (its K holds the sun's size it was made for).
+    """
     est, _, title = _parts(result)
     p = kw_points(result)
     (x0, x1), (y0, y1) = _limits(p)
+    if clear_sky is not None:  # the clear-sky band in view
+        y0, y1 = min(y0, clear_sky.luminance_ratio[0] / 1.5), max(y1, clear_sky.luminance_ratio[1] * 1.5)
     x = np.geomspace(x0, x1, 200)
     c_lo, c_hi = p["product_ci"]
     ax.fill_between(x, np.maximum(c_lo / x, 1e-300), c_hi / x, color=_PHOTO, alpha=0.25, lw=0,
@@ -120,6 +126,13 @@ def kw_panel(ax, result, *, legend=True):
                     f"\u2212 F_lit) / cos \u03b8 = {p['product']:.3g} sr", gid="kw-photo-band")
     ax.plot(x, p["product"] / x, color=_PHOTO, lw=1.5, gid="kw-photo-line")
     u, s, pen = p["used"], p["real_sun"], p["penumbra"]
+    if clear_sky is not None:
+        k0, k1 = clear_sky.luminance_ratio
+        ax.axhspan(k0, k1, color=COLORS["sky"], alpha=0.18, lw=0, gid="kw-clear-sky",
+                   label=f"clear skies at sun zenith {clear_sky.sun_zenith_deg:.0f} deg (SPCTRL2, "
+                   f"haze and water vapour): K {_k(k0)}-{_k(k1)}")
+        p["clear_sky"] = {"K": clear_sky.luminance_ratio, "ratio": clear_sky.ratio,
+                          "inside": clear_sky.holds_ratio(est.ratio)}
     ax.axhline(u["K"], color=COLORS["k"], ls=":", lw=2, gid="kw-k-used",
                label=f"K used: {_k(u['K'])}" + (" (the textbook's)" if u["K"] == 3e5 else "")
                + _k_ci(u["K_ci"]))
