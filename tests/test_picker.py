@@ -482,7 +482,10 @@ def test_panel_lines_fit_the_panel_width():
     assert all(n in joined for n in names)  # every flag's name is still there
 
 
-def test_panel_text_stays_inside_its_box(photo, tmp_path, monkeypatch):
+@pytest.mark.parametrize("size", [None, (8.0, 4.5)])  # the default figure; a small window
+def test_panel_and_keys_text_stay_inside_their_boxes(photo, tmp_path, monkeypatch, size):
+    from matplotlib.backend_bases import ResizeEvent
+
     from estimator.picker import window
     path, _, _ = photo
     view = agg_view(Picker(path, output=tmp_path / "r.json", auto=False))
@@ -490,7 +493,11 @@ def test_panel_text_stays_inside_its_box(photo, tmp_path, monkeypatch):
     view.picker.auto_note = "no auto suggestion: " + "a reason in many words " * 10 + "the end"
     view._update_panel()
     fig = view.figure
+    if size:
+        fig.set_size_inches(*size)
+        fig.canvas.callbacks.process("resize_event", ResizeEvent("resize_event", fig.canvas))
     fig.canvas.draw()
-    box, text = view.panel_ax.get_window_extent(), view.panel.get_window_extent()
-    assert box.x0 <= text.x0 and text.x1 <= box.x1 and box.y0 <= text.y0 and text.y1 <= box.y1
+    for ax, artist in ((view.panel_ax, view.panel), (view.help_ax, view.help_text)):
+        box, text = ax.get_window_extent(), artist.get_window_extent()
+        assert box.x0 <= text.x0 and text.x1 <= box.x1 and box.y0 <= text.y0 and text.y1 <= box.y1
     assert view.panel.get_text().endswith("the end")  # not cut at 120 characters

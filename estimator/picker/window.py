@@ -74,9 +74,8 @@ def display_problem():
     return None
 
 
-#: Characters across and lines down the live panel that fit at 10 pt (its axes: 0.335 x 0.49
-#: of a 13 x 7.5 in figure; a monospace character 0.6 of the size wide, lines 1.2 apart).
-PANEL_WIDTH, PANEL_LINES = 44, 21
+#: Characters across the live panel (its text is wrapped to it; the font fits the box).
+PANEL_WIDTH = 44
 
 
 class PickerView:
@@ -111,7 +110,7 @@ class PickerView:
         self._cids = [fig.canvas.mpl_connect(e, h) for e, h in (
             ("button_press_event", self._on_press), ("motion_notify_event", self._on_motion),
             ("button_release_event", self._on_release), ("key_press_event", self._on_key),
-            ("close_event", self._on_close))]
+            ("close_event", self._on_close), ("resize_event", self._fit_texts))]
         self._make_selectors()
         self.refresh()
 
@@ -130,7 +129,7 @@ class PickerView:
             a.set_facecolor("#f4f4f4")
         self.panel = self.panel_ax.text(0.03, 0.97, "", va="top", ha="left", family="monospace",
                                         fontsize=10, transform=self.panel_ax.transAxes)
-        self.help_ax.text(0.03, 0.96, "KEYS\n\n" + HELP, va="top", ha="left", family="monospace",
+        self.help_text = self.help_ax.text(0.03, 0.96, "KEYS\n\n" + HELP, va="top", ha="left", family="monospace",
                           fontsize=9, transform=self.help_ax.transAxes, color="#333333")
         self.status = fig.text(0.012, 0.018, "", fontsize=10, ha="left", va="bottom")
         from matplotlib.widgets import Button  # lazy, as in _pyplot
@@ -230,9 +229,20 @@ class PickerView:
         if p.auto_note:
             lines += [""] + textwrap.wrap(p.auto_note, PANEL_WIDTH)
         self.panel.set_text("\n".join(lines))
-        # every line inside the panel: a smaller font when there are more than fit at 10 pt
-        self.panel.set_fontsize(min(10.0, 10.0 * PANEL_LINES / max(len(lines), 1)))
+        self._fit_texts()
         self.panel.set_color("#222222" if p.outcome.result is not None else COLORS["clipped"])
+
+    def _fit_texts(self, _event=None):
+        """Every line inside its box at the window's size: a smaller font (10 pt and 9 pt at
+        most) when the lines would run past the panel's edge or bottom."""
+        w_in, h_in = self.figure.get_size_inches()
+        for ax, text, most in ((self.panel_ax, self.panel, 10.0), (self.help_ax, self.help_text, 9.0)):
+            lines = text.get_text().splitlines() or [""]
+            box = ax.get_position()
+            width_pt, height_pt = 0.94 * box.width * w_in * 72, 0.92 * box.height * h_in * 72
+            # a monospace character is about 0.6 of the size wide; a line takes 1.3 sizes
+            fit = min(width_pt / (0.6 * max(max(map(len, lines)), 1)), height_pt / (1.35 * len(lines)))
+            text.set_fontsize(min(most, fit))
 
     def _update_controls(self):
         shape = "polygon" if self.polygon else "rectangle"
