@@ -225,3 +225,29 @@ def test_synth_cli_writes_a_gain_map_dng(tmp_path):
     assert code == 0 and "OpcodeList2" in read_raw_ifd_tags(str(out))
     code, _ = _run("synth", "-o", str(tmp_path / "x.exr"), "--linear-raw")
     assert code == 2
+
+
+def test_opcode_list1_gain_map_refers_to_the_stored_image(tmp_path):
+    """OpcodeList1 applies to the stored image (masked borders included): with an ActiveArea at
+    (6, 10) its map is shifted by the margins. Black level 0, where a list-1 gain is a gain."""
+    cam = S.CameraSpec(black_level=0)
+    spec = S.SceneSpec(width=600, height=400, vignetting=2.0 / 3.0, shadow_fraction=0.3, seed=5)
+    scene = S.render_scene(spec, cam)
+    top, left = 6, 10
+    hs, ws = 400 + top, 600 + left
+    full = np.zeros((hs, ws), np.uint16)
+    full[top:, left:] = scene.counts
+    rs, cs = np.linspace(0, 1, 49), np.linspace(0, 1, 65)
+    ya = ((rs * hs - 0.5 - top) + 0.5) / 400 - 0.5  # the active area's relative position - 1/2
+    xa = ((cs * ws - 0.5 - left) + 0.5) / 600 - 0.5
+    lens = 1.0 - spec.vignetting * (ya[:, None] ** 2 + xa[None, :] ** 2) / 0.5
+    op = gain_map_opcode(1.0 / lens, area=(0, 0, hs, ws))
+    p = tmp_path / "list1.dng"
+    p.write_bytes(dng_bytes(full, cam, opcode_lists={1: encode_opcode_list([op])},
+                            active_area=(top, left, hs, ws)))
+    res = measure_photo(str(p), lit=LIT, shadow=SHADOW)
+    assert res.vignetting == "dng gain map: OpcodeList1 GainMap"
+    assert abs(res.measurement.ratio / spec.ratio - 1) < 0.005
+    # read as if it referred to the active area, the map would be off by its shift
+    off = measure_photo(str(p), lit=LIT, shadow=SHADOW, vignetting="none")
+    assert off.measurement.ratio / spec.ratio - 1 > 0.5
