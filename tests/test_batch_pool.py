@@ -240,3 +240,16 @@ def test_copies_of_one_photo_count_once_in_the_combined_estimate(photos, tmp_pat
     assert s.n_ok == N + 3 and s.combined.n == N and s.combined.excluded["duplicate"] == 3
     assert s.combined.solid_angle_ci_sr == alone.combined.solid_angle_ci_sr  # not narrower
     assert "3 duplicate" in s.combined.describe()
+
+
+def test_a_resume_with_every_photo_done_starts_no_worker(photos, tmp_path, monkeypatch):
+    from estimator.batch import run as batch
+    out = tmp_path / "r.csv"
+    run_batch([photos], out, workers=1)
+
+    def no_pool(*args, **kw):
+        raise AssertionError("a worker started for no photo")  # it died printing a traceback
+
+    monkeypatch.setattr(batch, "run_local", no_pool)
+    s = run_batch([photos], out, resume=True)  # the default: worker processes
+    assert (s.n_measured, s.n_resumed) == (0, N)

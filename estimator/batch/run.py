@@ -294,6 +294,8 @@ def measure_many(paths, options=None, *, workers=1, scheduler=None, ordered=Fals
     """
     options = options or BatchOptions()
     paths = list(dict.fromkeys(os.path.abspath(os.fspath(p)) for p in paths))  # each once
+    if not paths:  # (no worker started for nothing: a resume with every photo done)
+        return
     n, in_process, _ = plan_workers(workers, len(paths))
     if scheduler is not None:
         rows = run_dask(paths, options, scheduler, measure_row)

@@ -89,7 +89,14 @@ def _worker_main(conn, options, measure):
         signal.signal(sig, signal.SIG_DFL)
     warnings.filterwarnings("ignore", category=RuntimeWarning, module="rawpy")  # its fork note
     keep_freed_memory()
-    conn.send("ready")  # the imports worked: from now on a death is a photo's
+    try:
+        conn.send("ready")  # the imports worked: from now on a death is a photo's
+        _serve(conn, options, measure)
+    except (EOFError, OSError):  # the parent is gone or done with it: nothing to report to
+        return
+
+
+def _serve(conn, options, measure):
     ahead = collections.deque()
     while True:
         try:
