@@ -319,6 +319,20 @@ def _tile_points(a0, a1, tile, parity, offset, maps, shape, axis):
     return points, weights
 
 
+def _compact(points, weights):
+    """(positions, (n_tiles, 4) indices into them, weights): a tile's second piece is evaluated
+    only where it has pixels (a map point between them), most tiles need two points."""
+    n = points.shape[0]
+    used = np.flatnonzero(weights[:, 2] > 0)
+    pos = np.concatenate([points[:, :2].ravel(), points[used, 2:].ravel()])
+    idx = np.zeros((n, 4), np.int64)  # (an unused piece points at 0 with weight 0)
+    idx[:, 0] = 2 * np.arange(n)
+    idx[:, 1] = idx[:, 0] + 1
+    idx[used, 2] = 2 * n + 2 * np.arange(used.size)
+    idx[used, 3] = idx[used, 2] + 1
+    return pos, idx, weights
+
+
 def _bilinear_grid(op, rows, cols, shape):
     """A GainMap's gains (float32) at fractional pixel positions rows x cols: rows first on
     the small map, then one gather per column (no BLAS: its threads fight the region
@@ -425,17 +439,18 @@ class DngGain:
         maps = [op for op in self.ops if isinstance(op, GainMap)
                 and not ((y0 + p + oy - op.area[0]) % op.pitch[0])
                 and not ((x0 + q + ox - op.area[1]) % op.pitch[1])]  # this CFA cell's maps
-        py, wy = _tile_points(y0, y1, tile, p, oy, maps, self.frame, 0)
-        px, wx = _tile_points(x0, x1, tile, q, ox, maps, self.frame, 1)
+        py, iy, wy = _compact(*_tile_points(y0, y1, tile, p, oy, maps, self.frame, 0))
+        px, ix, wx = _compact(*_tile_points(x0, x1, tile, q, ox, maps, self.frame, 1))
         g = np.ones((py.size, px.size), np.float32)
         for op in maps:
-            g *= _bilinear_grid(op, py.ravel(), px.ravel(), self.frame)
+            g *= _bilinear_grid(op, py, px, self.frame)
         for op in self.ops:
             if isinstance(op, FixVignetteRadial):
-                g *= op.radial_gain(op.r2_part(py.ravel(), 0, self.frame)[:, None]
-                                    + op.r2_part(px.ravel(), 1, self.frame)[None, :])
-        inv = (np.float32(1.0) / g).reshape(py.shape[0], py.shape[1], px.shape[0], px.shape[1])
-        return 1.0 / np.einsum("ai,aibj,bj->ab", wy, inv, wx)
+                g *= op.radial_gain(op.r2_part(py, 0, self.frame)[:, None]
+                                    + op.r2_part(px, 1, self.frame)[None, :])
+        inv = np.float32(1.0) / g
+        along_x = np.einsum("rbj,bj->rb", inv[:, ix], wx)  # (points along y, tiles along x)
+        return 1.0 / np.einsum("ai,aib->ab", wy, along_x[iy])
 
     def points(self, ys, xs):
         """G at scattered data pixels (float64)."""
