@@ -187,8 +187,8 @@ def kw_figure(results):
                              squeeze=False)
     for ax, r in zip(axes[0], items):
         kw_panel(ax, r)
-    fig.suptitle("A shadow photo measures \u03a9 \u00d7 K; the sun's size or K picks the point",
-                 fontsize=12)
+    fig.suptitle("A shadow photo measures \u03a9 \u00d7 K;" + (" " if len(items) > 1 else "\n")
+                 + "the sun's size or K picks the point", fontsize=12)
     return fig
 
 

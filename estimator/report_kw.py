@@ -165,7 +165,8 @@ def kw_panel(ax, result, *, legend=True, clear_sky=None):
         ax.plot([mx], [my], marker, color=color, ms=7, zorder=5, gid=f"kw-point-{i}")
         # the line falls to the right: above-right and below-left of a point are off it
         right = math.log(mx) > 0.5 * (math.log(x0) + math.log(x1))
-        ax.annotate(text, (mx, my), xytext=(-7, -7) if right else (7, 7),
+        off = 7 + 12 * i  # staggered: points close together keep their labels apart
+        ax.annotate(text, (mx, my), xytext=(-7, -off) if right else (7, off),
                     textcoords="offset points", ha="right" if right else "left",
                     va="top" if right else "bottom", fontsize=8, color=color, zorder=6)
     ax.set_xscale("log")
