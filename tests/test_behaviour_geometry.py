@@ -25,11 +25,11 @@ SCALE = 0.001                                   # m of ground per frame pixel
 TRUTH_DEG = math.degrees(SUN_ANGULAR_DIAMETER_RAD)
 
 
-def _write(folder, width_px, blur_px=0.0, name="g.dng"):
+def _write(folder, width_px, blur_px=0.0, name="g.dng", u=0.6):
     """A 300x200 scene whose penumbra is `width_px` frame px wide (sun at zenith)."""
     h_px = width_px / (2 * math.tan(SUN_ANGULAR_DIAMETER_RAD / 2))
     spec = synth.SceneSpec(width=300, height=200, solid_angle_sr=SUN_SOLID_ANGLE_SR,
-                           occluder_height_px=h_px, limb_darkening=0.6, luminance_ratio=K,
+                           occluder_height_px=h_px, limb_darkening=u, luminance_ratio=K,
                            blur_px=blur_px, seed=2)
     scene = synth.render_scene(spec, synth.CameraSpec(gain_e_per_dn=4.0, read_noise_dn=2.0))
     img, side = synth.write_scene(scene, folder / name)
@@ -332,3 +332,36 @@ def test_edge_luminance_combines_each_cell_with_the_band_weights():
                                           WindowMask.rectangle(12, 23, 5, 32), None)
     assert (y0, x0, factor, vals.dtype) == (0, 0, 1, np.float64)
     np.testing.assert_allclose(vals, norm, rtol=1e-6)
+
+
+def test_limb_darkening_at_its_bounds_is_used_and_its_range_widens_the_interval(tmp_path):
+    """u in [0, 1] both ends included: u = 0 (a uniform disk) fitted to a uniform-disk scene
+    gives the sun and is reported; u = 1 is accepted; the range +-du (0 to 1) widens the
+    interval (0: none added); outside [0, 1] refused."""
+    from estimator.errors import RegionError
+    from estimator.pipeline import measure_photo
+
+    args = _write(tmp_path, 40, u=0.0)
+    h_m = float(args[args.index("--occluder-height") + 1])
+    res = measure_photo(args[1], regions_file=args[3], luminance_ratio=K)
+
+    def geo(**kw):
+        return geometric_estimate(res.image, res.lit, res.shadow, res.measurement, res.estimate,
+                                  res.estimate.model, occluder_height_m=h_m,
+                                  ground_scale_m_per_px=SCALE, **kw).to_dict()
+
+    def width(d):
+        lo, hi = d["geometric_angular_diameter_ci_deg"]
+        return hi - lo
+
+    uniform = geo(limb_darkening=0.0, limb_darkening_range=0.0)
+    assert uniform["penumbra_limb_darkening"] == 0.0
+    assert uniform["geometric_angular_diameter_deg"] == pytest.approx(TRUTH_DEG, rel=0.02)
+    wide = geo(limb_darkening=0.0, limb_darkening_range=0.2)
+    assert wide["geometric_angular_diameter_deg"] == uniform["geometric_angular_diameter_deg"]
+    assert width(wide) > 1.5 * width(uniform)
+    assert width(geo(limb_darkening=0.0, limb_darkening_range=1.0)) > width(wide)
+    assert geo(limb_darkening=1.0)["penumbra_limb_darkening"] == 1.0
+    for u, du in ((-0.01, 0.2), (1.01, 0.2), (0.6, -0.01), (0.6, 1.01)):
+        with pytest.raises(RegionError, match=r"the limb darkening must be in \[0, 1\]"):
+            geo(limb_darkening=u, limb_darkening_range=du)
