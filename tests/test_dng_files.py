@@ -223,7 +223,7 @@ def test_synth_cli_writes_a_gain_map_dng(tmp_path):
     code, _ = _run("synth", "-o", str(out), "--size", "200x160", "--vignetting", "0.5",
                    "--dng-gain-map", "opcodelist2", "--spectrum", "grey")
     assert code == 0 and "OpcodeList2" in read_raw_ifd_tags(str(out))
-    code, _ = _run("synth", "-o", str(tmp_path / "x.exr"), "--linear-raw")
+    code, _ = _run("synth", "-o", str(tmp_path / "x.exr"), "--linear-raw", "--spectrum", "grey")
     assert code == 2
 
 
