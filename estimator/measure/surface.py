@@ -36,8 +36,9 @@ from ..errors import SegmentationError
 from .flags import MIXED_TEXTURE, Flag, expected_excess_band
 from .tiles import coarsen, texture
 
-__all__ = ["SurfaceCheck", "one_surface_band", "LOW_SUN_PAIRS_XY", "SURFACE_Q_MARGIN", "SURFACE_TEXTURE_RATIO", "SURFACE_TEXTURE_GAP",
-           "same_surface", "surface_flags", "refuse_unless_one_surface", "check_found"]
+__all__ = ["SurfaceCheck", "same_surface", "one_surface_band", "surface_flags",
+           "refuse_unless_one_surface", "check_found", "LOW_SUN_PAIRS_XY", "SURFACE_Q_MARGIN",
+           "SURFACE_TEXTURE_RATIO", "SURFACE_TEXTURE_GAP"]
 
 #: Widening of the daylight excess-ratio band (``flags.expected_excess_band``, with the low
 #: sun's) for one surface: the 25 ColorChecker patches (3 cameras, sun at 0-70 deg, SPCTRL2)
@@ -84,7 +85,7 @@ class SurfaceCheck:
         Measured ``q_c`` of camera R, G, B (None: the colour test could not run), relative
         to luminance's excess, or to green's without a colour matrix.
     band : ((3,), (3,)) or None
-        The one-surface band of ``q_c`` (daylight's, widened by SURFACE_Q_MARGIN); None
+        The one-surface band of ``q_c`` (:func:`one_surface_band`); None
         without a colour matrix (only the order of colours is tested then).
     tested : tuple of str
         The tests that ran (``texture``, and ``colour`` or ``colour order``).
@@ -131,7 +132,7 @@ def _colour_test(image, lit, shadow, lit_stats, shadow_stats, no_sun):
     log r_Y), or None when the photo cannot tell (no colour).
 
     Without a colour matrix (a mosaic only: its channels are the camera's) the excess
-    ratios are the green's and there is no band, only the order of colours (see ORDER)."""
+    ratios are the green's and there is no band, only the order of colours (:func:`_colour_reason`)."""
     w_rgb, _, matrix, fallback = rgb_weights("luminance", image.metadata)
     if matrix is None or fallback:
         if not image.is_mosaic:
@@ -271,7 +272,7 @@ def surface_flags(check):
     if check is None or check.same:
         return []
     return [Flag("different_surfaces", "the lit and shadow regions are not one surface in sun "
-                 f"and in shade ({'; '.join(check.reasons)}): the ratio is of two materials, so "
+                 f"and in shade ({'; '.join(check.reasons)}): the albedo does not cancel, so "
                  "the answer is not a solid angle; redraw both regions on one surface on either "
                  "side of a shadow edge (`sunangle pick`)")]
 
