@@ -191,3 +191,18 @@ def test_texture_thresholds(tl, ts, failed):
                                region_tile_stats(img, shadow, 16), tl, ts)
     assert (not chk.same) == failed
     assert all(r.startswith("the shadow region is") for r in chk.reasons)
+
+
+def test_coarsen_is_shared_by_the_check_and_the_measurement():
+    # the finder's check and measure_ratio coarsen the same cached tile sums once
+    from estimator.measure import tiles
+
+    img = S.sun_and_shade()
+    found = find_regions(img)
+    st = found.tile_stats(img, "lit", 16)
+    assert found.tile_stats(img, "lit", 16) is st
+    a, b = tiles.coarsen(st, 16), tiles.coarsen(st, 16)
+    assert a is b and a[1] == tiles._coarsen(st, 16)[1]
+    assert np.array_equal(a[0].sums, tiles._coarsen(st, 16)[0].sums)
+    other = region_tile_stats(img, found.lit, 16)
+    assert tiles.coarsen(other, 16) is not a

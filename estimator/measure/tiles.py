@@ -10,6 +10,7 @@ method and check.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -412,8 +413,25 @@ def merge_grid(sums, counts, iy, ix, pitch):
 MAX_COARSE_TILES = 1500
 
 
+#: The last few coarsenings, (weak reference to the TileStats, tile, result): the region
+#: finder's same-surface check and the measurement coarsen the same sums (8 ms at 24 MP).
+_COARSE_MEMO = []
+
+
 def coarsen(stats, tile):
-    """Merge tiles 2x2 until a region has at most MAX_COARSE_TILES; returns (stats, tile)."""
+    """Merge tiles 2x2 until a region has at most MAX_COARSE_TILES; returns (stats, tile).
+
+    The same `stats` object at the same `tile` gives the same result object (memoised)."""
+    for ref, t, out in _COARSE_MEMO:
+        if ref() is stats and t == tile:
+            return out
+    out = _coarsen(stats, tile)
+    live = [m for m in _COARSE_MEMO if m[0]() is not None]
+    _COARSE_MEMO[:] = [(weakref.ref(stats), tile, out)] + live[:3]
+    return out
+
+
+def _coarsen(stats, tile):
     while stats.sums.shape[1] > MAX_COARSE_TILES:
         iy = np.floor(stats.centers[:, 0] / (2 * tile)).astype(np.int64)
         ix = np.floor(stats.centers[:, 1] / (2 * tile)).astype(np.int64)
