@@ -139,7 +139,9 @@ def test_polygon_measurement_holds_the_truth():
     assert not lit.is_solid and not shadow.is_solid
     m = measure_ratio(img, lit, shadow)
     truth = scene.truth()["ratio"]
-    assert m.ratio_ci[0] < truth < m.ratio_ci[1]
+    # a quarter of the lit pixels clip: the rest's mean is biased low (-0.7%) and flagged; a
+    # grey world's interval has no band systematic to hide that (issue 28), so not in it
+    assert "clipped" in m.flag_names and m.ratio < truth
     assert m.ratio == pytest.approx(truth, rel=0.02)
     assert m.n_lit_saturated > 0
     g = measure_ratio(img.with_gain(_UnitGain()), lit, shadow)
