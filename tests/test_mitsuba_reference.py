@@ -1,7 +1,8 @@
 """Independent reference (issue 25): scenes path-traced by Mitsuba 3, committed as small EXRs.
 
 tools/mitsuba_reference.py rendered them (grey ground, uniform sky, a flat sun disk of
-known solid angle, a black square plate at 1 m); these tests read the files only.
+known solid angle, a black square plate at 1 m; a uniform sky, and CIE type 12 as an envmap
+whose orientation the script checks by irradiance); these tests read the files only.
 """
 
 import io
@@ -33,7 +34,8 @@ def test_the_references_are_there():
 @pytest.mark.parametrize("name", SCENES)
 @pytest.mark.parametrize("method", ["mean", "median"])
 def test_with_the_geometry_the_answer_is_the_renders_sun(name, method):
-    r, truth = _measure(name, "--method", method, "--sun-azimuth", "180")
+    sky = json.loads((DATA / f"{name}.json").read_text())["truth"]["sky"]
+    r, truth = _measure(name, "--method", method, "--sun-azimuth", "180", "--sky", sky)
     assert r["solid_angle_sr"] == pytest.approx(truth["solid_angle_sr"], rel=0.02)
     lo, hi = r["solid_angle_ci_sr"]
     assert lo <= truth["solid_angle_sr"] <= hi
