@@ -10,4 +10,6 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "skyview": ["sky_view_from_geometry"],
     "sky": ["parse_sky", "relative_luminance", "CIE_SKY_TYPES"],
     "occluders": ["sky_fraction", "SkyFraction"],
+    "fractions": ["geometry_fractions", "GeometryFractions"],
+    "footprint": ["footprint_geometry", "footprint_model"],
 })
