@@ -1,6 +1,6 @@
 """Independent reference (issue 25): scenes path-traced by Mitsuba 3, committed as small EXRs.
 
-tools/mitsuba_reference.py rendered them (grey ground, uniform sky, a flat sun disk of
+docs/mitsuba_reference.py rendered them (grey ground, uniform sky, a flat sun disk of
 known solid angle, a black square plate at 1 m; a uniform sky, and CIE type 12 as an envmap
 whose orientation the script checks by irradiance); these tests read the files only.
 """

@@ -6,7 +6,7 @@ the south, tilted so that it sees the shadow under the plate. The sun is a flat 
 emitter far away (Mitsuba's sphere emitter quantises 1 - cos(alpha) in float32, issue 25), so
 its solid angle is exactly ``2 pi (1 - D / sqrt(D^2 + R^2))``. Each render's position AOV
 picks the regions (ground rectangles); the EXR (half float) and a sidecar (regions, geometry,
-truth) go to tests/data/mitsuba/. Run: ``pip install mitsuba; python tools/mitsuba_reference.py``
+truth) go to tests/data/mitsuba/. Run: ``pip install mitsuba; python docs/mitsuba_reference.py``
 (about a minute per scene on two cores); the tests read the files, not the renderer.
 """
 
