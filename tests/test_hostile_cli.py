@@ -392,3 +392,32 @@ def test_synth_occluder_height_is_in_metres_with_a_ground_scale(tmp_path, capsys
 def test_synth_ground_scale_alone_is_refused_for_the_edge(tmp_path, capsys):
     refused(*run(["synth", "-o", tmp_path / "a.dng", "--spectrum", "grey", "--ground-scale",
                   "0.01"], capsys), "give --occluder-height too")
+
+
+@pytest.mark.parametrize("opts", [["--capture-time", "2024-06-21T12:00:00"],
+                                  ["--exif-utc-offset", "+02:00"],
+                                  ["--gps", "48.1,11.5"]], ids=["time", "offset", "gps"])
+def test_synth_exif_options_without_exiv2_name_the_extra_before_rendering(tmp_path, opts):
+    """The base install has no python-exiv2: one line naming sunangle[lenses], exit 2, no file
+    (it was exit 1, "internal error ... a bug")."""
+    code, out, err = without(["exiv2"], ["synth", "-o", "a.dng", "--spectrum", "grey",
+                                         "--size", "64x48", *opts], tmp_path)
+    refused(code, out, err, 'pip install "sunangle[lenses]"')
+    assert listing(tmp_path) == []
+
+
+def test_an_optional_extras_import_error_is_a_missing_extra_not_a_bug(monkeypatch, capsys):
+    """Any ImportError carrying the tool's own install hint exits 2 with it; others stay bugs."""
+    from estimator.cli import command
+
+    def needs(hint):
+        def handler(args, out):
+            raise ImportError(hint)
+        return handler
+    monkeypatch.setitem(command.HANDLERS, "solve", needs('needs x: pip install "sunangle[dask]"'))
+    assert main(["solve", "--ratio", "5"]) == 2
+    assert capsys.readouterr().err.strip() == 'sunangle solve: error: needs x: pip install "sunangle[dask]"'
+    monkeypatch.setitem(command.HANDLERS, "solve", needs("No module named 'foo'"))
+    monkeypatch.delenv("SUNANGLE_DEBUG", raising=False)
+    assert main(["solve", "--ratio", "5"]) == 1
+    assert "internal error: ImportError" in capsys.readouterr().err

@@ -356,8 +356,10 @@ def _print_measurement(res, out):
         chans = ", ".join(f"{c.channel} {_fmt(c.ratio, '.4f')}" for c in m.channels)
         print(f"  per channel:     {chans}", file=out)
     if m.band is not None:
-        extra = (f"; +/-{100 * m.band_systematic:.2g}% systematic in the interval, from the "
-                 "channels' spread" if m.band_systematic else "")
+        why = ("from the channels' spread" if len(m.channels) > 1 else  # the evidence of colour
+               "the simulated size: this mode measures no per-channel ratios to compare")
+        extra = (f"; +/-{100 * m.band_systematic:.2g}% systematic in the interval, {why}"
+                 if m.band_systematic else "")
         name = "channels, not luminance" if m.band.fallback else m.band.name  # what it is
         print(f"band:              {name} ({m.band.source}{extra})", file=out)
     if res.vignetting != "none":
@@ -569,12 +571,22 @@ def main(argv=None, out=None):
     except KeyboardInterrupt:
         _say(f"{command}: interrupted; nothing half-written was left")
         return EXIT_INTERRUPTED
+    except ImportError as exc:
+        if 'pip install "sunangle[' not in str(exc):  # not an optional extra's own hint: a bug
+            return _internal_error(command, exc)
+        _say(f"{command}: error: {exc}")  # an optional extra is missing: the hint says which
+        return EXIT_BAD_INPUT
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback on request
-        if os.environ.get("SUNANGLE_DEBUG"):
-            raise
-        _say(f"{command}: internal error: {type(exc).__name__}: {exc} (a bug: please report "
-             "it with the command; SUNANGLE_DEBUG=1 shows the traceback)")
-        return EXIT_INTERNAL
+        return _internal_error(command, exc)
+
+
+def _internal_error(command, exc):
+    """A bug: one line naming it, the traceback on request (SUNANGLE_DEBUG=1 re-raises)."""
+    if os.environ.get("SUNANGLE_DEBUG"):
+        raise exc
+    _say(f"{command}: internal error: {type(exc).__name__}: {exc} (a bug: please report "
+         "it with the command; SUNANGLE_DEBUG=1 shows the traceback)")
+    return EXIT_INTERNAL
 
 
 #: Commands that decode images, so need a valid SUNANGLE_MAX_MEGAPIXELS (refused before any work).

@@ -332,6 +332,12 @@ def _exif_args(args):
     if args.exif_utc_offset:
         _exif_offset(args.exif_utc_offset)
         exif["utc_offset"] = args.exif_utc_offset
+    if exif:
+        try:
+            import exiv2  # noqa: F401  (lazy: optional extra; checked before rendering)
+        except ImportError:
+            raise UsageError('--gps, --capture-time and --exif-utc-offset write EXIF tags, which '
+                             'needs python-exiv2: pip install "sunangle[lenses]"') from None
     if (exif or args.lens or args.write_flat) and not args.output.lower().endswith(".dng"):
         raise UsageError("--lens, --write-flat, --gps, --capture-time and --exif-utc-offset "
                          "need a .dng output")

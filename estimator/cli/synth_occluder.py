@@ -42,11 +42,16 @@ def add_occluder_arguments(y):
                    metavar="M_PER_PX", help="ground distance per pixel of a real-occluder scene, "
                    "or of the edge's --occluder-height (default 0.003) [m/px]")
     y.add_argument("--sky", type=sky_type, metavar="SKY", help="sky of a real-occluder scene: "
-                   "uniform, clear (CIE type 12; default) or cie:N")
+                   "uniform (default, as measure assumes), clear (CIE type 12: measure it with "
+                   "--sky clear --sun-azimuth DEG) or cie:N")
     y.add_argument("--sun-azimuth", type=number("the sun azimuth", -360, 360, **DEG),
                    metavar="DEG", help="sun azimuth east of north of a real-occluder scene "
                    "(default 180: the shadow falls up the image) [deg]")
 
+
+#: Sun zenith of a wall or box scene when --sun-zenith is not given (at 0 the shadow is
+#: under the occluder, out of a downward camera's sight). [deg]
+DEFAULT_STANDING_ZENITH_DEG = 30.0
 
 _OWN = ("occluder_size", "sky", "sun_azimuth")  # --ground-scale also scales the edge's height
 #: Options an occluder scene does not render, and what they are for.
@@ -78,7 +83,11 @@ def render(args, spec, cam):
         raise UsageError(f"--occluder-size for a {kind} is "
                          f"{'H' if kind == 'wall' else 'W,L,H'} in metres")
     w, l, h = (0.0, 0.0, size[0]) if kind == "wall" else size
-    occ = OccluderSpec(kind=kind, width=w, length=l, height=h, sky=args.sky or "clear",
+    if kind in ("wall", "box") and args.sun_zenith is None:
+        # a sun at the zenith hides a wall's or a box's shadow under it: a sun that casts one
+        spec = replace(spec, sun_zenith_rad=math.radians(DEFAULT_STANDING_ZENITH_DEG))
+    # the uniform sky by default, as `measure` assumes: a sidecar measured as is holds the truth
+    occ = OccluderSpec(kind=kind, width=w, length=l, height=h, sky=args.sky or "uniform",
                        sun_azimuth_deg=args.sun_azimuth if args.sun_azimuth is not None else 180.0,
                        ground_scale_m_per_px=args.ground_scale or 0.003)
     return render_occluded(replace(spec, spectrum="grey"), cam, occ)

@@ -198,7 +198,7 @@ def oiio_primaries_matrix(chromaticities):
     then falls back to the channel mix, flagged ``no_colour_matrix``.
     """
     if not chromaticities:
-        return oiio_primaries_matrix(_REC709_XY)[0], "Rec. 709 primaries (the OpenEXR default)"
+        return oiio_primaries_matrix(_REC709_XY)[0], "Rec. 709 primaries (assumed: the file names none; the OpenEXR default)"
     try:
         xy = [float(v) for v in chromaticities]
     except (TypeError, ValueError):
