@@ -11,7 +11,7 @@ from .errors import EstimatorError, RegionError
 from .io.decode import exiv2_metadata, load_linear
 from .measure import estimators
 from .measure.flags import (implausible, imprecise, occluder_hides_sky, occluder_reflection,
-                            sky_view_gradient)
+                            shadow_not_shaded, sky_view_gradient)
 from .measure.ratio import measure_ratio
 from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
@@ -118,6 +118,7 @@ def measure_image(image, lit, shadow, *, method="mean", luminance_ratio=TEXTBOOK
                                                model.occluder_view, model.occluder_albedo))
                    + tuple(sky_view_gradient(method, meas.ratio, model.sky_view_lit,
                                              model.sky_view_shadow, model.fraction_spread))
+                   + tuple(shadow_not_shaded(model.shadow_sunlit, model.incidence_source != "assumed"))
                    + tuple(_hidden_sky(meas.ratio, model, image, shadow, penumbra)))
     geo = None
     if penumbra:

@@ -137,3 +137,34 @@ def test_edge_and_fit_are_right_or_flag_the_sky_view_gradient(case, tmp_path):
     assert max(seen) > 0.03  # these scenes do mislead a method that reads part of a region
     r = _measure(img, side, case[6], "mean", case[5])
     assert "sky_view_gradient" not in r["flags"]
+
+
+def test_a_geometry_that_leaves_the_shadow_in_the_sun_is_flagged(tmp_path):
+    """A box beside its shadow patch casts that shadow only with the sun where the scene had it:
+    with the sun assumed at the zenith, the patch is sunlit by the geometry's own account, and
+    the answer (here -13%, the cos 30 deg the model did not know) is flagged, not printed clean."""
+    out = tmp_path / "b.dng"
+    assert main(["synth", "-o", str(out), "--occluder", "box", "--occluder-size", "0.4,0.8,1",
+                 "--size", "320x240", "--ground-scale", "0.004"], out=io.StringIO()) == 0
+    side = tmp_path / "b.json"
+    truth = json.loads(side.read_text())["truth"]["solid_angle_sr"]
+
+    def measured(*extra):
+        buf = io.StringIO()
+        assert main(["measure", str(out), "--regions", str(side), "--json", *extra], out=buf) == 0
+        return json.loads(buf.getvalue().splitlines()[-1])
+    assumed = measured()
+    assert "shadow_not_shaded" in assumed["flags"]
+    assert assumed["solid_angle_sr"] / truth - 1 < -0.1
+    given = measured("--sun-zenith", "30", "--sun-azimuth", "180")
+    assert "shadow_not_shaded" not in given["flags"]
+    assert given["solid_angle_sr"] / truth == pytest.approx(1, abs=0.02)
+
+
+def test_shadow_not_shaded_names_where_the_sun_was():
+    from estimator.measure.flags import shadow_not_shaded
+    assert shadow_not_shaded(False, True) == []
+    assumed, = shadow_not_shaded(True, False)
+    given, = shadow_not_shaded(True, True)
+    assert assumed.name == given.name == "shadow_not_shaded"
+    assert "zenith, as assumed" in assumed.message and "given" in given.message

@@ -23,7 +23,8 @@ __all__ = ["Flag", "MIN_PIXELS", "MIN_TILES", "MIN_SHADOW_SNR", "COLOURED_DUV",
            "FIT_CONFOUNDED", "gradient_confounded",
            "implausible", "PLAUSIBLE_SUN_FACTOR",
            "occluder_reflection", "REFLECTION_VIEW", "REFLECTION_FACE", "REFLECTION_ALBEDO",
-           "sky_view_gradient", "SKY_GRADIENT", "occluder_hides_sky", "HIDDEN_SKY_BIAS"]
+           "sky_view_gradient", "SKY_GRADIENT", "occluder_hides_sky", "HIDDEN_SKY_BIAS",
+           "shadow_not_shaded"]
 
 #: Fewest pixels and tiles per region for an interval to be trusted (`few_pixels`): with
 #: fewer than 10 tiles the cluster variance has under 9 degrees of freedom.
@@ -342,6 +343,20 @@ def sky_view_gradient(method, ratio, fraction_lit, fraction_shadow, spread):
                  f"{spread[0]:.3f} across the lit region (a gradient of sky view, not of "
                  f"material): --method {method} reads {part}, where F is not the area mean, "
                  f"so its answer can be off by up to {100 * worst:.0f}%; use --method mean")]
+
+
+def shadow_not_shaded(shadow_sunlit, sun_given):
+    """`shadow_not_shaded` when the regions file's geometry, with the sun where the model put
+    it, leaves the sun visible from the shadow patch: the geometry or the sun's position is
+    wrong, and so are the sky fractions computed from them."""
+    if not shadow_sunlit:
+        return []
+    where = ("at the sun angle given" if sun_given else
+             "with the sun at the zenith, as assumed when no sun angle is given")
+    return [Flag("shadow_not_shaded",
+                 f"the regions file's geometry does not hide the sun from the shadow patch {where}: "
+                 "its sky fractions describe another scene; give --sun-zenith and --sun-azimuth "
+                 "(or a photo with time and GPS), or check the geometry's sizes and positions")]
 
 
 #: Bias of the textbook answer (1%) from the sky a plate-like occluder of the shadow's

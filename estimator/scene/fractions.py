@@ -46,23 +46,24 @@ class GeometryFractions:
     occluder_view: float = 0.0          # 1 - V of the shadow: what its occluder fills
     occluder_albedo: float | None = None  # the geometry's albedo, None when not given
     spread: tuple = (0.0, 0.0)          # F's range across the lit and shadow extents
+    shadow_sunlit: bool = False         # the geometry leaves the sun visible from the shadow
 
 
 def _side(spec, side, sky, zs, az, extent=None):
-    """(F, V, why) of one side (area means over `extent` [m] when given)."""
+    """(F, V, why, spread, sun hidden?) of one side (area means over `extent` [m] when given)."""
     (kind, v), = spec.items()
     if kind == "sky_view":
         val, _ = sky_view_from_geometry(spec)  # refuses V outside (0, 1]
-        return val, val, "given" + ("" if sky == "uniform" else " V, taken as F"), 0.0
+        return val, val, "given" + ("" if sky == "uniform" else " V, taken as F"), 0.0, True
     if sky == "uniform" and kind in ("wall", "canyon", "boxes") and extent is None:
         val, why = sky_view_from_geometry(spec)
-        return val, val, why, 0.0
+        return val, val, why, 0.0, True  # closed forms: the sun's placement is not modelled
     got = sky_fraction(spec, side, sky, zs, az, extent=extent)
     why = describe(spec) + ("" if got.sun_hidden or side == "lit" else
                             " (it does not hide the sun from this patch: check the geometry)")
     if extent is not None:
         why += f", mean over {extent[0]:.3g} x {extent[1]:.3g} m"
-    return got.fraction, got.view_factor, why, got.spread
+    return got.fraction, got.view_factor, why, got.spread, got.sun_hidden
 
 
 def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth_rad=None):
@@ -96,10 +97,10 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
                              "geometry's azimuths), or a photo with time and GPS")
     zs = 0.0 if sun_zenith_rad is None else float(sun_zenith_rad)
     az = 0.0 if sun_azimuth_rad is None else float(sun_azimuth_rad)
-    out, whys, spreads = {}, [], {}
+    out, whys, spreads, hidden = {}, [], {}, {}
     extent = geometry.get("extent", {})
     for s in sides:
-        f, v, why, spread = _side(geometry[s], s, parsed, zs, az, extent.get(s))
+        f, v, why, spread, hidden[s] = _side(geometry[s], s, parsed, zs, az, extent.get(s))
         out[s] = (f, v)
         spreads[s] = spread
         whys.append(f"{s}: {why}")
@@ -121,7 +122,8 @@ def geometry_fractions(geometry, sky="uniform", sun_zenith_rad=None, sun_azimuth
     view = 1.0 - sh[1] if "shadow" in placed else 0.0
     return GeometryFractions(lit[0], sh[0], lit[1], sh[1], src, label, alts, view,
                              _albedo(geometry["shadow"]) if view else None,
-                             (spreads.get("lit", 0.0), spreads.get("shadow", 0.0)))
+                             (spreads.get("lit", 0.0), spreads.get("shadow", 0.0)),
+                             shadow_sunlit="shadow" in placed and not hidden["shadow"])
 
 
 def _albedo(spec):

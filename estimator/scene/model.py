@@ -98,6 +98,7 @@ class SceneModel:
     occluder_view: float = 0.0             # 1 - V_shadow from a geometry: what the occluder fills
     occluder_albedo: float | None = None   # its albedo when the geometry gives one
     fraction_spread: tuple = (0.0, 0.0)    # F's range across the lit and shadow patches
+    shadow_sunlit: bool = False            # the geometry does not hide the sun from the shadow
 
     def to_dict(self):
         d = asdict(self)
@@ -417,5 +418,5 @@ def resolve_scene_model(image=None, scene=SceneInputs()):
         m = replace(m, reason=reason, sky=fr.sky, view_factor_lit=fr.view_lit,
                     view_factor_shadow=fr.view_shadow, alternatives=fr.alternatives,
                     occluder_view=fr.occluder_view, occluder_albedo=fr.occluder_albedo,
-                    fraction_spread=fr.spread)
+                    fraction_spread=fr.spread, shadow_sunlit=fr.shadow_sunlit)
     return m
