@@ -300,7 +300,7 @@ class BatchSummary:
                 if self.n_resumed else f"{self.n_measured} measured")
         out.append(f"{self.results}: {self.n_rows} photos ({done}): {self.n_ok} ok "
                    f"({self.n_flagged} flagged), {self.n_failed} failed"
-                   + (f"; {self.n_skipped_files} files of other types skipped"
+                   + (f"; {_count(self.n_skipped_files, 'file')} of other types skipped"
                       if self.n_skipped_files else ""))
         if self.combined is not None:
             out.append("combined: " + self.combined.describe())
@@ -320,3 +320,8 @@ class BatchSummary:
         d["not_combined"] = self.not_combined or None
         d["notes"] = list(self.notes)
         return d
+
+
+def _count(n, noun):
+    """'1 file', '2 files'."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
