@@ -15,7 +15,6 @@ from .measure.flags import (implausible, imprecise, occluder_hides_sky, occluder
 from .measure.ratio import measure_ratio
 from .measure.regions import find_regions, load_regions_file, to_window_mask
 from .sample import sample_path
-from .scene.footprint import footprint_bias, footprint_geometry, footprint_model
 from .scene.model import SceneInputs, choose_scene_model, resolve_scene_model, solve
 from .scene.sun import real_sun_from_metadata
 
@@ -220,6 +219,7 @@ def _footprint(scene, image, shadow, lit, penumbra, found):
     # --auto leaves a band along the edge out of the shadow: the footprint gets it back
     band = scene.footprint + (found.band_blocks * found.block * image.scale if found is not None
                               else 0.0)
+    from .scene.footprint import footprint_model  # optional feature: loaded when asked for
     return footprint_model(image, scene, shadow, lit, penumbra, band)
 
 
@@ -227,6 +227,7 @@ def _hidden_sky(ratio, model, image, shadow, penumbra):
     """`occluder_hides_sky` for a scene with the occluder's height and scale but no geometry."""
     if not penumbra or model.view_factor_shadow is not None or model.name == "sky_view":
         return []
+    from .scene.footprint import footprint_bias, footprint_geometry  # with the penumbra options only
     geo = footprint_geometry(shadow, image.scale, penumbra["ground_scale_m_per_px"],
                              penumbra["occluder_height_m"])
     zen = model.incidence_rad if model.incidence_source != "assumed" else 0.0

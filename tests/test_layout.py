@@ -21,9 +21,10 @@ LAZY_OK = {"matplotlib", "skimage", "OpenImageIO", "pvlib", "pandas", "scipy", "
            "tempfile", "shutil"}
 
 
-#: Package modules of optional features (the penumbra geometry, vignetting, exiv2 metadata):
-#: ~11 ms of imports a plain measurement does not need.
-LAZY_FEATURES = {"penumbra.geometry", "lens.vignetting", "io.exif"}
+#: Package modules of optional features (the penumbra geometry, vignetting, exiv2 metadata, an
+#: occluder geometry's sky fractions and footprint mode): ~20 ms a plain measurement does not need.
+LAZY_FEATURES = {"penumbra.geometry", "lens.vignetting", "io.exif", "io.dng_opcodes", "scene.fractions",
+                 "scene.footprint"}
 
 
 def _name(path):
@@ -224,7 +225,9 @@ def test_help_lists_every_registered_method(capsys, monkeypatch):
 # (multiprocessing is not listed: rawpy loads it)
 _NOT_FOR_MEASURE = ("scipy", "skimage", "matplotlib", "estimator.batch", "estimator.bench",
                     "estimator.synth", "estimator.report", "estimator.penumbra", "estimator.lens",
-                    "estimator.io.exif", "estimator.picker", "pvlib", "colour")
+                    "estimator.io.exif", "estimator.io.dng_opcodes", "estimator.scene.fractions",
+                    "estimator.scene.footprint", "estimator.scene.occluders", "estimator.picker",
+                    "pvlib", "colour")
 
 
 @pytest.mark.parametrize("regions, also_not", [(["--regions", "textbook.json"], ("numpy.ma", "tifffile")),

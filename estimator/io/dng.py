@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DecodeError
-from .dng_opcodes import DngGain, decode_opcodes
 from .image import LinearImage
 from .tiff_tags import _IfdReader
 
@@ -143,6 +142,7 @@ class DngInfo:
         frame, offset = (data_shape[0] * scale, data_shape[1] * scale), (0, 0)
         if 1 in self.gain_ops:  # the stored image, masked borders included
             frame, offset = tuple(stored_shape or frame), tuple(margins)
+        from .dng_opcodes import DngGain  # optional feature: a DNG with gain opcodes only
         return DngGain(ops, frame, offset=offset, scale=scale, cfa_planes=cfa,
                        source="; ".join(parts))
 
@@ -179,7 +179,10 @@ def dng_info(path):
     lists = {k: tags[f"OpcodeList{k}"] for k in (1, 2, 3)
              if isinstance(tags.get(f"OpcodeList{k}"), (bytes, bytearray))}
     lossy = tags.get("Compression") == 34892  # LibRaw maps these through OpcodeList2's curves
-    gains, names = decode_opcodes(lists, path, ((2, 8),) if lossy else ())
+    gains, names = {}, ()
+    if lists:
+        from .dng_opcodes import decode_opcodes  # optional feature: a DNG with opcode lists only
+        gains, names = decode_opcodes(lists, path, ((2, 8),) if lossy else ())
     return DngInfo(names, gains, tags)
 
 

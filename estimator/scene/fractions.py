@@ -19,14 +19,11 @@ from .occluders import describe, needs_sun_azimuth, sky_fraction
 from .sky import CLEAR_TYPES, parse_sky, sky_label
 from .skyview import sky_view_from_geometry
 
-__all__ = ["GeometryFractions", "geometry_fractions", "TEXTBOOK_OCCLUDER", "MIN_FRACTION"]
+__all__ = ["GeometryFractions", "geometry_fractions", "MIN_FRACTION"]
 
 #: Smallest sky fraction a patch may receive (a shadow lit by 1% of the sky is a cave).
 MIN_FRACTION = 0.01
 
-#: What the textbook assumes about the occluder, stated whenever no geometry is given.
-TEXTBOOK_OCCLUDER = ("the occluder hides only the sun (not the bright sky around it; "
-                     "describe it in the regions file's geometry, docs/physics.md)")
 
 
 @dataclass(frozen=True)

@@ -18,11 +18,14 @@ from dataclasses import asdict, dataclass, replace
 from .. import radiometry as rad
 from ..constants import TEXTBOOK_LUMINANCE_RATIO
 from ..errors import EstimatorError, InputValueError
-from .fractions import TEXTBOOK_OCCLUDER, geometry_fractions
 from .sun import MEAN_SUN, incidence_angle, parse_utc_offset, sun_from_metadata
 
-__all__ = ["MODELS", "SceneInputs", "SceneModel", "SolidAngleEstimate", "choose_scene_model",
+__all__ = ["TEXTBOOK_OCCLUDER", "MODELS", "SceneInputs", "SceneModel", "SolidAngleEstimate", "choose_scene_model",
            "resolve_scene_model", "solve"]
+
+#: What the textbook assumes about the occluder, stated whenever no geometry is given.
+TEXTBOOK_OCCLUDER = ("the occluder hides only the sun (not the bright sky around it; "
+                     "describe it in the regions file's geometry, docs/physics.md)")
 
 #: The rungs a user can ask for; ``auto`` uses what the scene supplies.
 MODELS = ("auto", "textbook", "incidence", "sky_view")
@@ -353,6 +356,7 @@ def _view_factors(scene, image):
                                  "one (docs/physics.md) or drop --sky")
         return None, None, "given", None
     zs, az = _sun_for_geometry(image, scene)
+    from .fractions import geometry_fractions  # optional feature: only with a geometry (~5 ms)
     fr = geometry_fractions(geometry, scene.sky, zs, az)
     return fr.fraction_lit, fr.fraction_shadow, fr.source, fr
 
