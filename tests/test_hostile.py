@@ -16,10 +16,10 @@ import subprocess
 import sys
 import time
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pytest
+from refusals import assert_refused, listing
 
 from estimator.cli.command import main
 from estimator.sample import sample_path
@@ -52,19 +52,6 @@ def sunangle(*argv, cwd=None, memory=None, fsize=None, timeout=120):
     p = subprocess.run([sys.executable, "-m", "estimator", *map(str, argv)], cwd=cwd,
                        capture_output=True, text=True, timeout=timeout, preexec_fn=limits)
     return p.returncode, p.stdout, p.stderr
-
-
-def listing(folder):
-    return sorted(p.relative_to(folder).as_posix() for p in Path(folder).rglob("*"))
-
-
-def assert_refused(code, out, err, needle=None):
-    assert "Traceback" not in err, err
-    assert code == 2, (code, err)
-    assert len(err.strip().splitlines()) == 1, err
-    assert out == ""
-    if needle is not None:
-        assert needle in err, err
 
 
 # ------------------------------------------------------------------- files

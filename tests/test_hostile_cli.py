@@ -7,10 +7,11 @@ import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from refusals import assert_refused as refused
+from refusals import listing
 
 from estimator import constants
 from estimator.cli.command import main
@@ -40,19 +41,6 @@ def sunangle(*argv, cwd, env=None, timeout=60):
                        capture_output=True, text=True, timeout=timeout,
                        env={**os.environ, **(env or {})})
     return p.returncode, p.stdout, p.stderr
-
-
-def listing(folder):
-    return sorted(p.relative_to(folder).as_posix() for p in Path(folder).rglob("*"))
-
-
-def refused(code, out, err, needle=None):
-    assert "Traceback" not in err, err
-    assert code == 2, (code, err)
-    assert len(err.strip().splitlines()) == 1, err
-    assert out == ""
-    if needle is not None:
-        assert needle in err, err
 
 
 @pytest.fixture(scope="module")
@@ -338,7 +326,6 @@ def test_libraw_message_is_text_not_bytes():
 def test_non_square_pixels_refused_from_the_header_in_demosaiced_modes(tmp_path, capsys,
                                                                       monkeypatch, mode):
     import rawpy
-
     from nonsquare import nonsquare_dng
 
     class NoDemosaic:  # a LibRaw handle whose demosaic fails the test

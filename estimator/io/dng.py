@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import DecodeError
 from .image import LinearImage
-from .tiff_tags import _IfdReader
+from .tiff_tags import open_classic_tiff
 
 __all__ = [
     "LINEAR_RAW",
@@ -59,12 +59,8 @@ def read_raw_ifd_tags(path):
     ValueError / OSError / struct.error for a structure it cannot read.
     """
     with open(path, "rb") as f:
-        head = f.read(8)
-        order = {b"II": "<", b"MM": ">"}.get(head[:2])
-        if order is None or len(head) < 8 or struct.unpack(order + "H", head[2:4])[0] != 42:
-            raise ValueError("not a classic TIFF header")
-        reader = _IfdReader(f, order)
-        ifd0 = reader.ifd(struct.unpack(order + "I", head[4:8])[0], RAW_TAGS)
+        reader, first = open_classic_tiff(f)  # NotClassicTiff is a ValueError
+        ifd0 = reader.ifd(first, RAW_TAGS)
         if ifd0.get("NewSubfileType", 0) == 0:
             return ifd0
         subs = ifd0.get("SubIFDs")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import struct
 
-__all__ = ["read_tiff_tags", "NotClassicTiff", "TAG_NAMES"]
+__all__ = ["read_tiff_tags", "open_classic_tiff", "NotClassicTiff", "TAG_NAMES"]
 
 #: Tags of the first IFD, by number (names as tifffile spells them).
 TAG_NAMES = {271: "Make", 272: "Model", 306: "DateTime", 34665: "ExifTag", 34853: "GPSTag",
@@ -36,6 +36,15 @@ class NotClassicTiff(ValueError):
     """The file does not start with a classic (32-bit offset) TIFF header."""
 
 
+def open_classic_tiff(f):
+    """(IFD reader, offset of the first IFD) of an open binary file; NotClassicTiff if it is not one."""
+    data = f.read(8)
+    order = {b"II": "<", b"MM": ">"}.get(data[:2])
+    if order is None or len(data) < 8 or struct.unpack(order + "H", data[2:4])[0] != 42:
+        raise NotClassicTiff("not a classic TIFF header")
+    return _IfdReader(f, order), struct.unpack(order + "I", data[4:8])[0]
+
+
 def read_tiff_tags(path):
     """The first IFD's :data:`TAG_NAMES` tags, with ``ExifTag``/``GPSTag`` as dicts.
 
@@ -47,12 +56,8 @@ def read_tiff_tags(path):
         A truncated or inconsistent structure.
     """
     with open(path, "rb") as f:
-        data = f.read(8)
-        order = {b"II": "<", b"MM": ">"}.get(data[:2])
-        if order is None or len(data) < 8 or struct.unpack(order + "H", data[2:4])[0] != 42:
-            raise NotClassicTiff("not a classic TIFF header")
-        reader = _IfdReader(f, order)
-        tags = reader.ifd(struct.unpack(order + "I", data[4:8])[0], TAG_NAMES)
+        reader, first = open_classic_tiff(f)
+        tags = reader.ifd(first, TAG_NAMES)
         for key, names in (("ExifTag", TAG_NAMES), ("GPSTag", GPS_NAMES)):
             if isinstance(tags.get(key), int):
                 tags[key] = reader.ifd(tags[key], names)
