@@ -301,9 +301,9 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
     if not result.channels or not math.isfinite(result.log_ratio):
         raise RegionError("the shadow region has no positive signal (all at or below the "
                           "black level): the photo is too dark to measure")
-    ratio = math.exp(result.log_ratio)
-    no_sun = sky_view_lit / sky_view_shadow
-    var, sys_var = _variances(image, ls, ss, result, bnd, ratio, no_sun)
+    ratio, no_sun = math.exp(result.log_ratio), sky_view_lit / sky_view_shadow
+    systematic = evidence_systematic(bnd, _channel_logs(result, image), ratio, no_sun)
+    var, sys_var = _variances(image, ls, ss, result, bnd, ratio, no_sun, systematic)
     se, ci = _interval(result.log_ratio, var + sys_var, result.dof, confidence)
     se_stat, ci_stat = _interval(result.log_ratio, var, result.dof, confidence)
     se, ci, se_stat, ci_stat, widened = _with_constant_model(inp, est, result, no_sun, confidence,
@@ -328,4 +328,4 @@ def measure_ratio(image, lit, shadow, method="mean", *, tile=16, confidence=0.95
         n_tiles=result.n_units or min(ls.n_tiles, ss.n_tiles),
         log_ratio_se=se, texture_lit=tex_l, texture_shadow=tex_s, illumination=illum, band=bnd,
         log_ratio_se_statistical=se_stat, ratio_ci_statistical=ci_stat, surface=surface,
-        band_systematic=evidence_systematic(bnd, _channel_logs(result, image), ratio, no_sun))
+        band_systematic=systematic)
