@@ -327,18 +327,14 @@ def _incidence(image, scene):
                               scene.surface_tilt_rad, scene.surface_azimuth_rad)
         return inc, (f"the user's sun position on a surface tilted "
                      f"{math.degrees(scene.surface_tilt_rad):.3g} deg"), ""
-    md = image.metadata if image is not None else None
-    if md is None or not md.capture_time or md.gps_latitude_deg is None:
-        return None, "the user", ""
-    tz = scene.utc_offset
-    if tz is None and md.utc_offset:
-        tz = parse_utc_offset(md.utc_offset)
     try:
-        pos, source = sun_from_metadata(md, tz)
+        pos, source = _photo_sun(image, scene)
     except EstimatorError as exc:
         if scene.model == "incidence":
             raise
         return None, "the user", f"sun angle not computed ({exc})"
+    if pos is None:
+        return None, "the user", ""
     inc = incidence_angle(pos.zenith_rad, pos.azimuth_rad, scene.surface_tilt_rad,
                           scene.surface_azimuth_rad)
     return inc, source, ""
@@ -365,16 +361,24 @@ def _sun_for_geometry(image, scene):
     """(zenith, azimuth) of the sun for the occluders: the user's, else the photo's; None unknown."""
     if scene.sun_zenith_rad is not None:
         return scene.sun_zenith_rad, scene.sun_azimuth_rad
+    try:
+        pos, _ = _photo_sun(image, scene)
+    except EstimatorError:
+        return None, None
+    return (None, None) if pos is None else (pos.zenith_rad, pos.azimuth_rad)
+
+
+def _photo_sun(image, scene):
+    """(SunPosition, source) from the photo's capture time and GPS, (None, None) without them.
+
+    The user's --utc-offset wins over the photo's; EstimatorError when SPA cannot say."""
     md = image.metadata if image is not None else None
     if md is None or not md.capture_time or md.gps_latitude_deg is None:
         return None, None
-    tz = scene.utc_offset if scene.utc_offset is not None else (
-        parse_utc_offset(md.utc_offset) if md.utc_offset else None)
-    try:
-        pos, _ = sun_from_metadata(md, tz)
-    except EstimatorError:
-        return None, None
-    return pos.zenith_rad, pos.azimuth_rad
+    tz = scene.utc_offset
+    if tz is None and md.utc_offset:
+        tz = parse_utc_offset(md.utc_offset)
+    return sun_from_metadata(md, tz)
 
 
 def resolve_scene_model(image=None, scene=SceneInputs()):
